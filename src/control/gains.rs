@@ -1,0 +1,100 @@
+//! Controller gains, one struct per law, with arm.md's values as defaults.
+
+use nalgebra::SVector;
+
+use crate::robot::FlexibleJointRobot;
+use crate::robot::description::{GainFile, ModelError};
+
+/// Λ1 and B1 of the rigid part (7), (9) that every law shares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RigidGains<const N: usize> {
+    /// Λ1 (diagonal), 1/s: s1 = q̃̇1 + Λ1 q̃1. Default 2 (arm.md).
+    pub lambda: SVector<f64, N>,
+    /// B1 (diagonal), N·m·s/rad: the damping injected on s1. arm.md: diag(0.5, 0.05);
+    /// default for other robots 2.4 D_ii(0), the same ratio to the link inertia.
+    pub damping: SVector<f64, N>,
+}
+
+/// K1, K2 of the decoupling law (24): the motor error obeys J q̃̈2 + K2 q̃̇2 + K1 q̃2 = 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DecouplingGains<const N: usize> {
+    /// K1 (diagonal), N·m/rad. Default 25 J (with K2: a double pole at −5 rad/s).
+    pub k1: SVector<f64, N>,
+    /// K2 (diagonal), N·m·s/rad. Default 10 J.
+    pub k2: SVector<f64, N>,
+}
+
+/// Λ2, B2 of the passivity-based laws (27), (28).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PassivityGains<const N: usize> {
+    /// Λ2 (diagonal), 1/s: s2 = q̃̇2 + Λ2 q̃2. Default Λ1, which V_PB requires.
+    pub lambda: SVector<f64, N>,
+    /// B2 (diagonal), N·m·s/rad: the damping injected on s2. Default 10 J.
+    pub damping: SVector<f64, N>,
+}
+
+/// Every law's gains for one robot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Gains<const N: usize> {
+    /// Λ1, B1: all laws.
+    pub rigid: RigidGains<N>,
+    /// K1, K2: (24).
+    pub decoupling: DecouplingGains<N>,
+    /// c of (25), (26): the paper's unit gains are c = 1 (the default).
+    pub backstepping_c: f64,
+    /// Λ2, B2: (27), (28).
+    pub passivity: PassivityGains<N>,
+}
+
+impl<const N: usize> Gains<N> {
+    /// The defaults of arm.md for `robot`, overridden by what the model file gives.
+    pub fn new(robot: &FlexibleJointRobot<N>, file: &GainFile) -> Result<Gains<N>, ModelError> {
+        let j = robot.rotor_inertia;
+        let d0 = robot.chain.mass_matrix(&SVector::<f64, N>::zeros());
+        let vector =
+            |name: &'static str, given: &Option<Vec<f64>>, default: SVector<f64, N>| match given {
+                None => Ok(default),
+                Some(values) => {
+                    if values.len() != N {
+                        return Err(ModelError::Length {
+                            what: format!("gains.{name}"),
+                            expected: N,
+                            got: values.len(),
+                        });
+                    }
+                    for &v in values {
+                        positive(name, v)?;
+                    }
+                    Ok(SVector::from_column_slice(values))
+                }
+            };
+        let lambda1 = vector("lambda1", &file.lambda1, SVector::repeat(2.0))?;
+        Ok(Gains {
+            rigid: RigidGains {
+                lambda: lambda1,
+                damping: vector("b1", &file.b1, d0.diagonal() * 2.4)?,
+            },
+            decoupling: DecouplingGains {
+                k1: vector("k1", &file.k1, j * 25.0)?,
+                k2: vector("k2", &file.k2, j * 10.0)?,
+            },
+            backstepping_c: positive("backstepping_c", file.backstepping_c.unwrap_or(1.0))?,
+            passivity: PassivityGains {
+                lambda: vector("lambda2", &file.lambda2, lambda1)?,
+                damping: vector("b2", &file.b2, j * 10.0)?,
+            },
+        })
+    }
+}
+
+fn positive(name: &'static str, value: f64) -> Result<f64, ModelError> {
+    if value > 0.0 && value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ModelError::NotPositive {
+            owner: "gains".into(),
+            quantity: name,
+            value,
+        })
+    }
+}

@@ -1,0 +1,162 @@
+//! The control laws of Brogliato, Ortega & Lozano (1995) and the rigid Slotine–Li
+//! baseline, behind one [`Controller`] interface.
+//!
+//! A controller owns its nominal model (which may differ from the plant's: that is how
+//! robustness is studied) and its gains. The law itself is a pure function of time, the
+//! reference jet, the measured state and the controller's own internal state, which the
+//! runner integrates: with the plant in continuous time, at the control rate in
+//! sampled-data mode. Each law also reports its internal signals and its Lyapunov or
+//! energy function with the derivative the paper states for it, so that the theorems can
+//! be checked along simulated trajectories.
+
+pub mod backstepping;
+pub mod decoupling;
+pub mod gains;
+pub mod lozano_brogliato;
+pub mod passivity;
+pub mod rigid;
+
+use nalgebra::SVector;
+
+use crate::reference::Jet;
+use crate::robot::{FlexibleJointRobot, State};
+pub use gains::{DecouplingGains, Gains, PassivityGains, RigidGains};
+
+/// The laws, by the names the command line uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// Slotine–Li on the rigid robot with inertia D + J: the K → ∞ baseline.
+    SlotineLi,
+    /// Decoupling-based, eq. (24).
+    Decoupling,
+    /// Backstepping-based, eq. (25) (Proposition 2).
+    Backstepping,
+    /// Robustified backstepping, eq. (26).
+    BacksteppingRobust,
+    /// Lozano–Brogliato dynamic passivity-based, eq. (27).
+    PassivityLb,
+    /// Modified (static) passivity-based, eq. (28).
+    Passivity,
+}
+
+impl ControllerKind {
+    /// Every law, in the paper's order after the baseline.
+    pub const ALL: [ControllerKind; 6] = [
+        ControllerKind::SlotineLi,
+        ControllerKind::Decoupling,
+        ControllerKind::Backstepping,
+        ControllerKind::BacksteppingRobust,
+        ControllerKind::PassivityLb,
+        ControllerKind::Passivity,
+    ];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::SlotineLi => "slotine-li",
+            ControllerKind::Decoupling => "decoupling",
+            ControllerKind::Backstepping => "backstepping",
+            ControllerKind::BacksteppingRobust => "backstepping-robust",
+            ControllerKind::PassivityLb => "passivity-lb",
+            ControllerKind::Passivity => "passivity",
+        }
+    }
+
+    /// The equation of the paper that defines the law.
+    pub fn equation(self) -> &'static str {
+        match self {
+            ControllerKind::SlotineLi => "SL",
+            ControllerKind::Decoupling => "(24)",
+            ControllerKind::Backstepping => "(25)",
+            ControllerKind::BacksteppingRobust => "(26)",
+            ControllerKind::PassivityLb => "(27)",
+            ControllerKind::Passivity => "(28)",
+        }
+    }
+
+    /// Parses a command-line name.
+    pub fn from_name(name: &str) -> Option<ControllerKind> {
+        ControllerKind::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// Whether the law is designed for the rigid robot (and runs on the rigid engine).
+    pub fn is_rigid(self) -> bool {
+        self == ControllerKind::SlotineLi
+    }
+
+    /// Builds the law on its nominal model.
+    pub fn build<const N: usize>(
+        self,
+        model: &FlexibleJointRobot<N>,
+        gains: &Gains<N>,
+    ) -> Box<dyn Controller<N>> {
+        match self {
+            ControllerKind::SlotineLi => Box::new(rigid::SlotineLi::new(model, gains)),
+            ControllerKind::Decoupling => Box::new(decoupling::Decoupling::new(model, gains)),
+            ControllerKind::Backstepping => Box::new(backstepping::Backstepping::new(
+                model,
+                gains,
+                backstepping::Variant::Paper,
+            )),
+            ControllerKind::BacksteppingRobust => Box::new(backstepping::Backstepping::new(
+                model,
+                gains,
+                backstepping::Variant::Robust,
+            )),
+            ControllerKind::PassivityLb => {
+                Box::new(lozano_brogliato::LozanoBrogliato::new(model, gains))
+            }
+            ControllerKind::Passivity => Box::new(passivity::Passivity::new(model, gains)),
+        }
+    }
+}
+
+/// What a law reports besides its torque, for logging and for the theorem tests.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Signals<const N: usize> {
+    /// q̃1 = q1 − q1d, rad.
+    pub q1_error: SVector<f64, N>,
+    /// s1 = q̃̇1 + Λ1 q̃1 (7), rad/s.
+    pub s1: SVector<f64, N>,
+    /// u_R (9): the Slotine–Li torque of the rigid part, N·m.
+    pub u_r: SVector<f64, N>,
+    /// The motor reference q2d and its first two derivatives (rad, rad/s, rad/s²);
+    /// `None` for the rigid law.
+    pub q2d: Option<[SVector<f64, N>; 3]>,
+    /// s2 = q̃̇2 + Λ2 q̃2 of (27), (28).
+    pub s2: Option<SVector<f64, N>>,
+    /// e2: the backstepping error q̃̇2 + k s1 + c q̃2 of (25), (26); for (27) the
+    /// passivity error q2 − q2r.
+    pub e2: Option<SVector<f64, N>>,
+    /// The law's Lyapunov or energy function (see each law).
+    pub lyapunov: f64,
+    /// Its time derivative by the formula the paper states, valid on the nominal model.
+    pub lyapunov_rate: f64,
+}
+
+/// A law's output at one instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Output<const N: usize> {
+    /// Motor torque u, N·m.
+    pub u: SVector<f64, N>,
+    /// Internal signals.
+    pub signals: Signals<N>,
+}
+
+/// A tracking controller for the flexible-joint (or, for the baseline, rigid) robot.
+pub trait Controller<const N: usize>: Send + Sync {
+    /// Length of the internal state (z1, z2 of (27), parameter estimates); 0 if static.
+    fn state_len(&self) -> usize {
+        0
+    }
+
+    /// Writes the initial internal state (zeros unless the law says otherwise).
+    fn initial_state(&self, z: &mut [f64]) {
+        z.fill(0.0);
+    }
+
+    /// The torque for the measured state `x`, the reference jet q1d⁽⁰⁻⁴⁾(t) and the
+    /// internal state `z`; writes ż into `z_dot` (both of length [`Controller::state_len`]).
+    fn control(&self, reference: &Jet<N>, x: &State<N>, z: &[f64], z_dot: &mut [f64]) -> Output<N>;
+}

@@ -1,0 +1,200 @@
+//! The rigid part every scheme shares (Slotine & Li 1988), eqs. (7)–(9), and the rigid
+//! Slotine–Li baseline law.
+
+use nalgebra::{SMatrix, SVector};
+
+use super::{Controller, Gains, Output, RigidGains, Signals};
+use crate::reference::Jet;
+use crate::robot::{FlexibleJointRobot, InertiaJet, LinkMotion, State};
+use crate::scalar::{Real, lift, mat_vec, split_jet, time_jet};
+
+/// The Slotine–Li terms at one instant, for any scalar.
+#[derive(Clone, Copy, Debug)]
+pub struct SlotineLiTerms<T: Real, const N: usize> {
+    /// q̃1 = q1 − q1d.
+    pub q1_error: SVector<T, N>,
+    /// q̃̇1.
+    pub q1_error_rate: SVector<T, N>,
+    /// s1 = q̃̇1 + Λ1 q̃1 (7).
+    pub s1: SVector<T, N>,
+    /// q̈1r = q̈1d − Λ1 q̃̇1.
+    pub ddq1r: SVector<T, N>,
+    /// u_R = D q̈1r + C(q1, q̇1) q̇1r + g − B1 s1 (9), with q̇1r = q̇1d − Λ1 q̃1.
+    pub u_r: SVector<T, N>,
+    /// D(q1).
+    pub d: SMatrix<T, N, N>,
+}
+
+/// Eqs. (7), (9) for any scalar: evaluated on time jets they give u̇_R and ü_R.
+pub fn slotine_li<T: Real, const N: usize>(
+    inertia: &InertiaJet<T, N>,
+    gains: &RigidGains<N>,
+    [q1, dq1]: [&SVector<T, N>; 2],
+    [q1d, dq1d, ddq1d]: [&SVector<T, N>; 3],
+) -> SlotineLiTerms<T, N> {
+    let lambda = lift::<T, N>(&gains.lambda);
+    let q1_error = q1 - q1d;
+    let q1_error_rate = dq1 - dq1d;
+    let dq1r = dq1d - lambda.component_mul(&q1_error);
+    let ddq1r = ddq1d - lambda.component_mul(&q1_error_rate);
+    let s1 = q1_error_rate + lambda.component_mul(&q1_error);
+    let u_r = mat_vec(&inertia.d, &ddq1r) + mat_vec(&inertia.coriolis(dq1), &dq1r) + inertia.g
+        - lift::<T, N>(&gains.damping).component_mul(&s1);
+    SlotineLiTerms {
+        q1_error,
+        q1_error_rate,
+        s1,
+        ddq1r,
+        u_r,
+        d: inertia.d,
+    }
+}
+
+/// The rigid part along the flexible-joint flow: the Slotine–Li terms with their first
+/// two total time derivatives (u̇_R uses a1, ü_R uses a1, j1 and q1d⁽⁴⁾), all computed
+/// from the state without differentiating a measurement.
+#[derive(Clone, Copy, Debug)]
+pub struct RigidPart<const N: usize> {
+    /// a1 = q̈1 from the nominal model.
+    pub a1: SVector<f64, N>,
+    /// (q̃1, q̃̇1, q̃̈1).
+    pub q1_error: [SVector<f64, N>; 3],
+    /// (s1, ṡ1, s̈1).
+    pub s1: [SVector<f64, N>; 3],
+    /// (u_R, u̇_R, ü_R).
+    pub u_r: [SVector<f64, N>; 3],
+    /// ½ s1ᵀD(q1)s1, the "kinetic energy" of s1.
+    pub s1_energy: f64,
+    /// V_R = ½ s1ᵀDs1 + q̃1ᵀΛ1B1q̃1.
+    pub v_r: f64,
+    /// V̇_R without its input term: −q̃̇1ᵀB1q̃̇1 − q̃1ᵀΛ1²B1q̃1 (V̇_R adds s1ᵀw along
+    /// D ṡ1 + (C + B1) s1 = w).
+    pub v_r_rate: f64,
+}
+
+impl<const N: usize> RigidPart<N> {
+    /// Evaluates the rigid part on the nominal model `robot`.
+    pub fn new(
+        robot: &FlexibleJointRobot<N>,
+        gains: &RigidGains<N>,
+        reference: &Jet<N>,
+        x: &State<N>,
+    ) -> RigidPart<N> {
+        let LinkMotion { a1, j1, inertia } = robot.link_motion(x);
+        let terms = slotine_li(
+            &inertia,
+            gains,
+            [&time_jet(&x.q1, &x.dq1, &a1), &time_jet(&x.dq1, &a1, &j1)],
+            [
+                &reference.time_jet(0),
+                &reference.time_jet(1),
+                &reference.time_jet(2),
+            ],
+        );
+        let q1_error = split_jet(&terms.q1_error);
+        let s1 = split_jet(&terms.s1);
+        let d = terms.d.map(|v| v.re);
+        let (e, de) = (q1_error[0], q1_error[1]);
+        let s1_energy = 0.5 * s1[0].dot(&(d * s1[0]));
+        RigidPart {
+            a1,
+            q1_error,
+            s1,
+            u_r: split_jet(&terms.u_r),
+            s1_energy,
+            v_r: s1_energy + weighted(&e, &gains.lambda.component_mul(&gains.damping), &e),
+            v_r_rate: -weighted(&de, &gains.damping, &de)
+                - weighted(
+                    &e,
+                    &gains
+                        .lambda
+                        .component_mul(&gains.lambda)
+                        .component_mul(&gains.damping),
+                    &e,
+                ),
+        }
+    }
+}
+
+impl<const N: usize> RigidPart<N> {
+    /// q2d = base + K⁻¹ u_R with its first two derivatives, the motor reference (8) of
+    /// (24)–(26) (base = q1) and of (28) (base = q1d). `base` holds (value, d/dt, d²/dt²).
+    pub fn motor_reference(
+        &self,
+        base: [&SVector<f64, N>; 3],
+        stiffness: &SVector<f64, N>,
+    ) -> [SVector<f64, N>; 3] {
+        std::array::from_fn(|k| base[k] + self.u_r[k].component_div(stiffness))
+    }
+}
+
+/// aᵀ diag(w) b.
+pub(crate) fn weighted<const N: usize>(
+    a: &SVector<f64, N>,
+    w: &SVector<f64, N>,
+    b: &SVector<f64, N>,
+) -> f64 {
+    a.component_mul(w).dot(b)
+}
+
+/// Slotine–Li on the rigid robot (D + J) q̈ + C q̇ + g = u:
+/// u = (D + J) q̈r + C q̇r + g − B s, with Λ = Λ1 and B = B1 + B2, the K → ∞ limit
+/// of (28).
+///
+/// Lyapunov function V = ½ sᵀ(D + J)s + q̃ᵀΛBq̃, V̇ = −q̃̇ᵀBq̃̇ − q̃ᵀΛ²Bq̃ on the rigid
+/// robot.
+#[derive(Clone, Debug)]
+pub struct SlotineLi<const N: usize> {
+    model: FlexibleJointRobot<N>,
+    gains: RigidGains<N>,
+}
+
+impl<const N: usize> SlotineLi<N> {
+    /// The baseline on the rigid version of `model`.
+    pub fn new(model: &FlexibleJointRobot<N>, gains: &Gains<N>) -> SlotineLi<N> {
+        let gains = RigidGains {
+            lambda: gains.rigid.lambda,
+            damping: gains.rigid.damping + gains.passivity.damping,
+        };
+        SlotineLi {
+            model: model.clone(),
+            gains,
+        }
+    }
+}
+
+impl<const N: usize> Controller<N> for SlotineLi<N> {
+    fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+        let inertia = self.model.chain.inertia_jet(&x.q1);
+        let t = slotine_li(
+            &inertia,
+            &self.gains,
+            [&x.q1, &x.dq1],
+            [&reference.d[0], &reference.d[1], &reference.d[2]],
+        );
+        let j = &self.model.rotor_inertia;
+        let g = &self.gains;
+        let (e, de) = (t.q1_error, t.q1_error_rate);
+        let s = t.s1;
+        Output {
+            u: t.u_r + j.component_mul(&t.ddq1r),
+            signals: Signals {
+                q1_error: e,
+                s1: s,
+                u_r: t.u_r,
+                q2d: None,
+                s2: None,
+                e2: None,
+                lyapunov: 0.5 * s.dot(&(t.d * s))
+                    + 0.5 * weighted(&s, j, &s)
+                    + weighted(&e, &g.lambda.component_mul(&g.damping), &e),
+                lyapunov_rate: -weighted(&de, &g.damping, &de)
+                    - weighted(
+                        &e,
+                        &g.lambda.component_mul(&g.lambda).component_mul(&g.damping),
+                        &e,
+                    ),
+            },
+        }
+    }
+}

@@ -1,0 +1,407 @@
+//! One run = one scenario (robot, reference, controller, engine, rates, duration)
+//! stepped by one runner, which emits a sample per control period to the recorders and
+//! reports how the run ended. A run that diverges is a result, not an error.
+
+pub mod campaign;
+pub mod metrics;
+pub mod record;
+
+use nalgebra::SVector;
+use serde::Serialize;
+
+use crate::control::{ControllerKind, Gains, Output};
+use crate::engine::continuous::{self, Ending, Integrator};
+use crate::engine::{Engine, Rk4Engine};
+use crate::reference::Reference;
+use crate::robot::{FlexibleJointRobot, Plant, State};
+pub use metrics::{Metrics, MetricsRecorder};
+pub use record::{RecordError, Recorder, Sample};
+
+/// How the controller meets the plant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Zero-order hold at the control rate, plant integrated by classic RK4 at dt: what a
+    /// digital controller does, and what MuJoCo can be compared with.
+    Sampled,
+    /// Controller inside the ODE, integrated by an adaptive method: the paper's setting.
+    Continuous,
+}
+
+impl Mode {
+    /// Lower-case name, as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Sampled => "sampled",
+            Mode::Continuous => "continuous",
+        }
+    }
+}
+
+/// Rates and integration settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Timing {
+    /// Sampled or continuous.
+    pub mode: Mode,
+    /// Control rate, Hz: the zero-order-hold rate in sampled mode, the output rate in
+    /// continuous mode. Default 1000 (arm.md).
+    pub rate: f64,
+    /// Largest plant step in sampled mode, s; the step used is the control period
+    /// divided into whole steps no longer than this. Default 1e-3 (arm.md).
+    pub max_dt: f64,
+    /// The adaptive integrator of continuous mode.
+    pub integrator: Integrator,
+}
+
+impl Timing {
+    /// Control period, s.
+    pub fn period(&self) -> f64 {
+        1.0 / self.rate
+    }
+
+    /// Plant steps per control period in sampled mode.
+    pub fn substeps(&self) -> usize {
+        (self.period() / self.max_dt).ceil().max(1.0) as usize
+    }
+
+    /// The plant step dt used in sampled mode, s.
+    pub fn dt(&self) -> f64 {
+        self.period() / self.substeps() as f64
+    }
+}
+
+/// Bounds past which a run is declared diverged (besides NaN and infinity).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Limits {
+    /// |q1|, |q2| bound, rad. Default 1e4 (about 1600 turns).
+    pub angle: f64,
+    /// |q̇1|, |q̇2| bound, rad/s. Default 1e6: the transients of (24) from large errors
+    /// at K = diag(400, 450) reach 1e4.
+    pub velocity: f64,
+    /// |u| bound, N·m. Default 1e8.
+    pub torque: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Limits {
+        Limits {
+            angle: 1e4,
+            velocity: 1e6,
+            torque: 1e8,
+        }
+    }
+}
+
+impl Limits {
+    /// The first state entry that is not finite or out of bounds, as (signal, value).
+    /// Signals are named like the CSV columns, joints counted from 1.
+    pub fn check_state<const N: usize>(&self, x: &State<N>) -> Option<(String, f64)> {
+        let names = ["q1", "dq1", "q2", "dq2"];
+        let bounds = [self.angle, self.velocity, self.angle, self.velocity];
+        x.blocks()
+            .into_iter()
+            .zip(names)
+            .zip(bounds)
+            .find_map(|((block, name), bound)| check(block, name, bound))
+    }
+
+    /// The first torque entry that is not finite or out of bounds.
+    pub fn check_torque<const N: usize>(&self, u: &SVector<f64, N>) -> Option<(String, f64)> {
+        check(u, "u", self.torque)
+    }
+}
+
+fn check<const N: usize>(v: &SVector<f64, N>, name: &str, bound: f64) -> Option<(String, f64)> {
+    v.iter()
+        .position(|x| !x.is_finite() || x.abs() > bound)
+        .map(|i| (format!("{name}_{}", i + 1), v[i]))
+}
+
+/// Where and why a run left the bounds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Divergence {
+    /// Simulation time, s.
+    pub time: f64,
+    /// The signal, named like the CSV columns ("dq2_1", "u_2", …), or the integrator's
+    /// failure.
+    pub signal: String,
+    /// Its value (NaN when the integrator failed).
+    pub value: f64,
+}
+
+/// Everything that defines one run.
+#[derive(Clone, Debug)]
+pub struct Scenario<const N: usize> {
+    /// The plant, as the analytic engine simulates it.
+    pub plant: FlexibleJointRobot<N>,
+    /// The controller's nominal model (the plant unless a parameter error is studied).
+    pub model: FlexibleJointRobot<N>,
+    /// Gains of the laws.
+    pub gains: Gains<N>,
+    /// The desired link trajectory.
+    pub reference: Reference<N>,
+    /// The law.
+    pub controller: ControllerKind,
+    /// Initial plant state.
+    pub start: State<N>,
+    /// Simulated time, s.
+    pub duration: f64,
+    /// Rates and integration.
+    pub timing: Timing,
+    /// Divergence bounds.
+    pub limits: Limits,
+}
+
+impl<const N: usize> Scenario<N> {
+    /// arm.md's start: at rest, q1(0) = q1d(0) + [0.2, −0.2, 0.2, …], q̇ = 0, springs
+    /// preloaded to hold the links (q2 = q1 + K⁻¹ g(q1)).
+    pub fn paper_start(plant: &FlexibleJointRobot<N>, reference: &Reference<N>) -> State<N> {
+        let offset = SVector::<f64, N>::from_fn(|i, _| if i % 2 == 0 { 0.2 } else { -0.2 });
+        plant.rest_state(&(reference.jet(0.0).position() + offset))
+    }
+
+    /// Number of control periods.
+    pub fn steps(&self) -> usize {
+        (self.duration * self.timing.rate).round().max(1.0) as usize
+    }
+
+    /// The engine that runs this scenario in sampled mode on the analytic side: the
+    /// Spong model, or the rigid model for the rigid baseline.
+    pub fn analytic_engine(&self) -> Box<dyn Engine<N>> {
+        let dt = self.timing.dt();
+        if self.controller.is_rigid() {
+            Box::new(Rk4Engine::new(
+                "rigid",
+                self.plant.rigid(),
+                rigid_start(&self.start),
+                dt,
+            ))
+        } else {
+            Box::new(Rk4Engine::new(
+                "analytic",
+                self.plant.clone(),
+                self.start,
+                dt,
+            ))
+        }
+    }
+}
+
+/// The rigid robot's state in Spong coordinates: motors locked to the links.
+fn rigid_start<const N: usize>(x: &State<N>) -> State<N> {
+    State {
+        q1: x.q1,
+        dq1: x.dq1,
+        q2: x.q1,
+        dq2: x.dq1,
+    }
+}
+
+/// How one engine's run ended, with its measures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Outcome {
+    /// The engine.
+    pub engine: &'static str,
+    /// Measures over the samples recorded.
+    pub metrics: Metrics,
+    /// `None` if the run reached its end.
+    pub divergence: Option<Divergence>,
+}
+
+/// Runs a scenario on the analytic side (Spong model, or rigid model for the baseline)
+/// in its mode, feeding every sample to `recorder`.
+pub fn run<const N: usize>(
+    scenario: &Scenario<N>,
+    recorder: &mut dyn Recorder<N>,
+) -> Result<Outcome, RecordError> {
+    match scenario.timing.mode {
+        Mode::Sampled => run_sampled(scenario, scenario.analytic_engine().as_mut(), recorder),
+        Mode::Continuous => run_continuous(scenario, recorder),
+    }
+}
+
+/// Sampled-data run: at each control tick read the state, compute and hold the torque,
+/// integrate the controller state by forward Euler over the period and step the engine.
+pub fn run_sampled<const N: usize>(
+    scenario: &Scenario<N>,
+    engine: &mut dyn Engine<N>,
+    recorder: &mut dyn Recorder<N>,
+) -> Result<Outcome, RecordError> {
+    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    let mut metrics = MetricsRecorder::<N>::default();
+    let period = scenario.timing.period();
+    let mut z = vec![0.0; controller.state_len()];
+    controller.initial_state(&mut z);
+    let mut z_dot = vec![0.0; z.len()];
+    let steps = scenario.steps();
+    let mut divergence = None;
+    for k in 0..=steps {
+        let t = k as f64 * period;
+        let x = engine.state();
+        if let Some((signal, value)) = scenario.limits.check_state(&x) {
+            divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            break;
+        }
+        let reference = scenario.reference.jet(t);
+        let output = controller.control(&reference, &x, &z, &mut z_dot);
+        let sample = Sample {
+            engine: engine.name(),
+            t,
+            state: &x,
+            measured: &x,
+            reference: &reference,
+            output: &output,
+            controller_state: &z,
+            lyapunov_integral: None,
+        };
+        metrics.record(&sample)?;
+        recorder.record(&sample)?;
+        if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
+            divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            break;
+        }
+        if k == steps {
+            break;
+        }
+        z.iter_mut()
+            .zip(&z_dot)
+            .for_each(|(z, dz)| *z += period * dz);
+        for _ in 0..scenario.timing.substeps() {
+            if let Err(e) = engine.step(&output.u) {
+                divergence = Some(Divergence {
+                    time: engine.time(),
+                    signal: e.to_string(),
+                    value: f64::NAN,
+                });
+                break;
+            }
+        }
+        if divergence.is_some() {
+            break;
+        }
+    }
+    Ok(Outcome {
+        engine: engine.name(),
+        metrics: metrics.metrics(),
+        divergence,
+    })
+}
+
+/// Continuous-time run: the controller inside the ODE, samples on the control grid.
+pub fn run_continuous<const N: usize>(
+    scenario: &Scenario<N>,
+    recorder: &mut dyn Recorder<N>,
+) -> Result<Outcome, RecordError> {
+    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    let rigid = scenario.plant.rigid();
+    let (plant, start, engine): (&dyn Plant<N>, State<N>, &'static str) =
+        if scenario.controller.is_rigid() {
+            (&rigid, rigid_start(&scenario.start), "rigid")
+        } else {
+            (&scenario.plant, scenario.start, "analytic")
+        };
+    let mut z0 = vec![0.0; controller.state_len()];
+    controller.initial_state(&mut z0);
+    let mut z_dot = z0.clone();
+    let mut metrics = MetricsRecorder::<N>::default();
+    let mut divergence = None;
+    let mut failure: Option<RecordError> = None;
+    let nz = z0.len();
+    let mut on_sample = |t: f64, y: &[f64]| -> bool {
+        let x = State::<N>::read_from(y);
+        if let Some((signal, value)) = scenario.limits.check_state(&x) {
+            divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            return false;
+        }
+        let z = &y[4 * N..4 * N + nz];
+        let reference = scenario.reference.jet(t);
+        let output: Output<N> = controller.control(&reference, &x, z, &mut z_dot);
+        let sample = Sample {
+            engine,
+            t,
+            state: &x,
+            measured: &x,
+            reference: &reference,
+            output: &output,
+            controller_state: z,
+            lyapunov_integral: Some(y[4 * N + nz]),
+        };
+        if let Err(e) = metrics
+            .record(&sample)
+            .and_then(|()| recorder.record(&sample))
+        {
+            failure = Some(e);
+            return false;
+        }
+        if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
+            divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            return false;
+        }
+        true
+    };
+    let ending = continuous::integrate(
+        plant,
+        controller.as_ref(),
+        &scenario.reference,
+        &start,
+        &z0,
+        scenario.timing.period(),
+        scenario.steps(),
+        &scenario.timing.integrator,
+        &mut on_sample,
+    );
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if let Ending::Failed { time, message } = ending {
+        divergence.get_or_insert(Divergence {
+            time,
+            signal: message,
+            value: f64::NAN,
+        });
+    }
+    Ok(Outcome {
+        engine,
+        metrics: metrics.metrics(),
+        divergence,
+    })
+}
+
+/// A computation generic over the number of joints, run for a robot whose number of
+/// joints is only known at run time (see [`dispatch`]).
+pub trait ForDof {
+    /// What the computation returns.
+    type Output;
+    /// Runs it with `N` joints.
+    fn call<const N: usize>(self) -> Self::Output;
+}
+
+/// Runs `f` with `N` = `dof`, for 1 ≤ dof ≤ [`crate::robot::description::MAX_DOF`]
+/// (which loading a description guarantees).
+pub fn dispatch<F: ForDof>(dof: usize, f: F) -> F::Output {
+    match dof {
+        1 => f.call::<1>(),
+        2 => f.call::<2>(),
+        3 => f.call::<3>(),
+        4 => f.call::<4>(),
+        5 => f.call::<5>(),
+        6 => f.call::<6>(),
+        _ => unreachable!("Description::load rejects chains of {dof} joints"),
+    }
+}

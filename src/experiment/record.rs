@@ -1,0 +1,78 @@
+//! The sample stream a run emits, and the recorders that consume it (metrics, CSV,
+//! MCAP). Metrics are computed from the same stream the files are written from.
+
+use std::path::PathBuf;
+
+use crate::control::Output;
+use crate::reference::Jet;
+use crate::robot::State;
+
+/// One instant of one engine's run, on the control grid.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample<'a, const N: usize> {
+    /// Engine that produced it ("analytic", "rigid", "mujoco").
+    pub engine: &'static str,
+    /// Simulation time, s.
+    pub t: f64,
+    /// The plant state.
+    pub state: &'a State<N>,
+    /// The state the controller saw (differs with measurement noise).
+    pub measured: &'a State<N>,
+    /// q1d and its derivatives at t.
+    pub reference: &'a Jet<N>,
+    /// The controller's torque and signals.
+    pub output: &'a Output<N>,
+    /// The controller's internal state.
+    pub controller_state: &'a [f64],
+    /// ∫ V̇_formula dt from 0 to t (continuous mode only).
+    pub lyapunov_integral: Option<f64>,
+}
+
+impl<const N: usize> Sample<'_, N> {
+    /// True tracking error q̃1 = q1 − q1d, rad.
+    pub fn tracking_error(&self) -> nalgebra::SVector<f64, N> {
+        self.state.q1 - self.reference.position()
+    }
+}
+
+/// Why a recorder could not take a sample.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordError {
+    /// Writing failed.
+    #[error("cannot write {path}: {cause}")]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// What the operating system said.
+        cause: std::io::Error,
+    },
+    /// The output format rejected the data.
+    #[error("{path}: {message}")]
+    Format {
+        /// The output file.
+        path: PathBuf,
+        /// The encoder's message.
+        message: String,
+    },
+}
+
+/// A consumer of the sample stream.
+pub trait Recorder<const N: usize> {
+    /// Takes one sample; samples of one engine arrive in time order.
+    fn record(&mut self, sample: &Sample<N>) -> Result<(), RecordError>;
+}
+
+/// The recorder that keeps nothing.
+impl<const N: usize> Recorder<N> for () {
+    fn record(&mut self, _: &Sample<N>) -> Result<(), RecordError> {
+        Ok(())
+    }
+}
+
+/// Several recorders fed the same stream.
+impl<const N: usize> Recorder<N> for [&mut dyn Recorder<N>] {
+    fn record(&mut self, sample: &Sample<N>) -> Result<(), RecordError> {
+        self.iter_mut().try_for_each(|r| r.record(sample))
+    }
+}

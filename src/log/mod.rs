@@ -1,0 +1,3 @@
+//! Recordings of runs: CSV time series and (feature-independent) MCAP files for Foxglove.
+
+pub mod csv;

@@ -1,0 +1,159 @@
+//! Results as people read them: one row per run, printed as a table or as JSON.
+
+use serde::Serialize;
+
+use crate::control::ControllerKind;
+use crate::experiment::{Metrics, Outcome, Timing};
+use crate::robot::Plane;
+use crate::robot::description::StiffnessSet;
+
+/// The summary of one run (JSON keys are the field names).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Row {
+    /// "analytic", "rigid" or "mujoco".
+    pub engine: &'static str,
+    /// "sampled" or "continuous".
+    pub mode: &'static str,
+    /// The law's command-line name.
+    pub controller: &'static str,
+    /// Its equation in the paper.
+    pub equation: &'static str,
+    /// Name of the stiffness set.
+    pub stiffness_set: String,
+    /// K_i, N·m/rad.
+    pub stiffness: Vec<f64>,
+    /// Plane of motion.
+    pub plane: &'static str,
+    /// Control rate, Hz.
+    pub rate: f64,
+    /// Requested duration, s.
+    pub duration: f64,
+    /// RMS |q̃1|, rad.
+    pub rms_error: f64,
+    /// Final |q̃1|, rad.
+    pub final_error: f64,
+    /// Peak |u_i|, N·m.
+    pub peak_torque: f64,
+    /// RMS |u|, N·m.
+    pub rms_torque: f64,
+    /// Σ|Δu| over the control grid and the joints, N·m.
+    pub torque_variation: f64,
+    /// "converged" (reached the end) or "diverged".
+    pub status: &'static str,
+    /// Time of divergence, s, or null.
+    pub diverged_at: Option<f64>,
+    /// The signal that left its bounds, or null.
+    pub diverged_signal: Option<String>,
+    /// All measures.
+    pub metrics: Metrics,
+}
+
+impl Row {
+    /// The row of one run.
+    pub fn new(
+        controller: ControllerKind,
+        stiffness: &StiffnessSet,
+        plane: Plane,
+        timing: &Timing,
+        duration: f64,
+        outcome: Outcome,
+    ) -> Row {
+        let m = outcome.metrics;
+        Row {
+            engine: outcome.engine,
+            mode: timing.mode.name(),
+            controller: controller.name(),
+            equation: controller.equation(),
+            stiffness_set: stiffness.name.clone(),
+            stiffness: stiffness.stiffness.clone(),
+            plane: plane.name(),
+            rate: timing.rate,
+            duration,
+            rms_error: m.rms_error,
+            final_error: m.final_error,
+            peak_torque: m.peak_torque,
+            rms_torque: m.rms_torque,
+            torque_variation: m.torque_variation,
+            status: if outcome.divergence.is_some() {
+                "diverged"
+            } else {
+                "converged"
+            },
+            diverged_at: outcome.divergence.as_ref().map(|d| d.time),
+            diverged_signal: outcome.divergence.map(|d| d.signal),
+            metrics: m,
+        }
+    }
+
+    /// Whether the run left its bounds.
+    pub fn diverged(&self) -> bool {
+        self.diverged_at.is_some()
+    }
+}
+
+/// A plain-text table of rows, one line per run.
+pub fn table(rows: &[Row]) -> String {
+    let header = [
+        "engine",
+        "mode",
+        "controller",
+        "eq",
+        "K",
+        "rms |q̃1|",
+        "final |q̃1|",
+        "peak |u|",
+        "rms |u|",
+        "Σ|Δu|",
+        "status",
+    ];
+    let mut lines: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
+    for r in rows {
+        let status = match (&r.diverged_at, &r.diverged_signal) {
+            (Some(t), Some(signal)) => format!("diverged at {t:.4} s ({signal})"),
+            _ => "converged".to_string(),
+        };
+        lines.push(vec![
+            r.engine.to_string(),
+            r.mode.to_string(),
+            r.controller.to_string(),
+            r.equation.to_string(),
+            r.stiffness_set.clone(),
+            format!("{:.3e}", r.rms_error),
+            format!("{:.3e}", r.final_error),
+            format!("{:.4}", r.peak_torque),
+            format!("{:.4}", r.rms_torque),
+            format!("{:.4}", r.torque_variation),
+            status,
+        ]);
+    }
+    let widths: Vec<usize> = (0..header.len())
+        .map(|c| {
+            lines
+                .iter()
+                .map(|l| l[c].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut out = String::new();
+    for (i, line) in lines.iter().enumerate() {
+        let cells: Vec<String> = line
+            .iter()
+            .zip(&widths)
+            .map(|(cell, w)| format!("{cell:<w$}"))
+            .collect();
+        out.push_str(cells.join("  ").trim_end());
+        out.push('\n');
+        if i == 0 {
+            out.push_str(
+                &widths
+                    .iter()
+                    .map(|w| "-".repeat(*w))
+                    .collect::<Vec<_>>()
+                    .join("  "),
+            );
+            out.push('\n');
+        }
+    }
+    out
+}

@@ -1,0 +1,255 @@
+//! A serial chain of revolute joints: the rigid-link part of the Spong model.
+//!
+//! D(q), V(q) and the forward kinematics are written once, generic over the scalar, so
+//! that num-dual produces ∂D/∂q (hence the Christoffel symbols and C), g = ∇V and every
+//! time jet the controllers need. Hand-written closed forms exist only in tests, as
+//! cross-checks.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use num_dual::Dual;
+
+use crate::scalar::Real;
+
+/// One revolute joint and the rigid body it moves (link i of the chain).
+///
+/// As in URDF, the frame of link i is the frame of joint i rotated by q_i about the
+/// joint axis; the joint frame sits at `origin` in the frame of link i − 1 (or of the
+/// base for i = 1).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Link {
+    /// Name of the joint (URDF `<joint name>`).
+    pub joint: String,
+    /// Name of the moving link (URDF `<link name>` of the joint's child).
+    pub name: String,
+    /// Orientation of the joint frame in the previous link frame (URDF origin rpy).
+    pub origin_rotation: Matrix3<f64>,
+    /// Position of the joint frame in the previous link frame, m (URDF origin xyz).
+    pub origin_translation: Vector3<f64>,
+    /// Unit joint axis in the joint frame.
+    pub axis: Vector3<f64>,
+    /// Mass, kg (fixed children of this link folded in).
+    pub mass: f64,
+    /// Centre of mass in the link frame, m.
+    pub com: Vector3<f64>,
+    /// Inertia tensor about the centre of mass, link-frame axes, kg·m².
+    pub inertia: Matrix3<f64>,
+}
+
+impl Link {
+    /// The joint's rotation as seen from the previous link frame, R_o R(a, q), from
+    /// Rodrigues' formula R(a, q) = I cos q + [a]× sin q + a aᵀ (1 − cos q): three
+    /// constant matrices combined with cos q and sin q, so that no dual-number matrix
+    /// product is needed.
+    fn local_rotation<T: Real>(&self, q: T) -> Matrix3<T> {
+        let (s, c) = q.sin_cos();
+        let a = &self.axis;
+        let cross = Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0);
+        let outer = a * a.transpose();
+        let (r, rs, ra) = (
+            self.origin_rotation,
+            self.origin_rotation * cross,
+            self.origin_rotation * outer,
+        );
+        Matrix3::from_fn(|i, j| c * (r[(i, j)] - ra[(i, j)]) + s * rs[(i, j)] + T::from(ra[(i, j)]))
+    }
+}
+
+/// a · b for 3×3 matrices of any scalar, written out (nalgebra's generic product is not
+/// inlined for dual numbers).
+fn mul3<T: Real>(a: &Matrix3<T>, b: &Matrix3<T>) -> Matrix3<T> {
+    Matrix3::from_fn(|i, j| a[(i, 0)] * b[(0, j)] + a[(i, 1)] * b[(1, j)] + a[(i, 2)] * b[(2, j)])
+}
+
+/// a · v for a matrix of any scalar and a constant vector.
+fn mul3_const<T: Real>(a: &Matrix3<T>, v: &Vector3<f64>) -> Vector3<T> {
+    Vector3::from_fn(|i, _| a[(i, 0)] * v.x + a[(i, 1)] * v.y + a[(i, 2)] * v.z)
+}
+
+/// aᵀ · v.
+fn mul3_transpose<T: Real>(a: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::from_fn(|j, _| a[(0, j)] * v.x + a[(1, j)] * v.y + a[(2, j)] * v.z)
+}
+
+/// a · v for a constant matrix and a vector of any scalar.
+fn const_mul3<T: Real>(a: &Matrix3<f64>, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::from_fn(|i, _| v.x * a[(i, 0)] + v.y * a[(i, 1)] + v.z * a[(i, 2)])
+}
+
+fn dot3<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> T {
+    a.x * b.x + a.y * b.y + a.z * b.z
+}
+
+fn cross3<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> Vector3<T> {
+    Vector3::new(
+        a.y * b.z - a.z * b.y,
+        a.z * b.x - a.x * b.z,
+        a.x * b.y - a.y * b.x,
+    )
+}
+
+/// World-frame kinematics of every link at one configuration.
+#[derive(Clone, Copy, Debug)]
+pub struct Frames<T: Real, const N: usize> {
+    /// Orientation of link i.
+    pub rotation: [Matrix3<T>; N],
+    /// Origin of joint i (and of link i's frame), m.
+    pub origin: [Vector3<T>; N],
+    /// Axis of joint i, unit.
+    pub axis: [Vector3<T>; N],
+    /// Centre of mass of link i, m.
+    pub com: [Vector3<T>; N],
+}
+
+/// An n-link serial chain of revolute joints on a fixed base, with gravity.
+///
+/// This is the model (immutable parameters); states are passed in.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Chain<const N: usize> {
+    /// The links from the base outwards.
+    pub links: [Link; N],
+    /// Gravitational acceleration in the base frame, m/s².
+    pub gravity: Vector3<f64>,
+}
+
+/// D(q), its partial derivatives and g(q) at one configuration: everything the
+/// Christoffel symbols need, from one pass of forward-mode AD over the chain.
+#[derive(Clone, Copy, Debug)]
+pub struct InertiaJet<T: Real, const N: usize> {
+    /// Link inertia matrix D(q1) (n × n).
+    pub d: SMatrix<T, N, N>,
+    /// ∂D/∂q_k, k = 1..n.
+    pub d_partial: [SMatrix<T, N, N>; N],
+    /// Gravity torque g(q1) = ∂V/∂q1 (n).
+    pub g: SVector<T, N>,
+}
+
+impl<T: Real, const N: usize> InertiaJet<T, N> {
+    /// C(q1, q̇1) from the Christoffel symbols of D:
+    /// C_kj = Σ_i ½ (∂D_kj/∂q_i + ∂D_ki/∂q_j − ∂D_ij/∂q_k) q̇_i,
+    /// the choice that makes Ḋ − 2C skew-symmetric.
+    pub fn coriolis(&self, dq: &SVector<T, N>) -> SMatrix<T, N, N> {
+        SMatrix::from_fn(|k, j| {
+            let mut c = T::zero();
+            for i in 0..N {
+                let p = &self.d_partial;
+                c += (p[i][(k, j)] + p[j][(k, i)] - p[k][(i, j)]) * dq[i];
+            }
+            c * 0.5
+        })
+    }
+
+    /// Ḋ = Σ_i ∂D/∂q_i q̇_i.
+    pub fn d_dot(&self, dq: &SVector<T, N>) -> SMatrix<T, N, N> {
+        let mut d_dot = SMatrix::zeros();
+        for i in 0..N {
+            d_dot += self.d_partial[i] * dq[i];
+        }
+        d_dot
+    }
+}
+
+impl<const N: usize> Chain<N> {
+    /// Forward kinematics of every link, generic over the scalar.
+    pub fn frames<T: Real>(&self, q: &SVector<T, N>) -> Frames<T, N> {
+        let mut frames = Frames {
+            rotation: [Matrix3::identity(); N],
+            origin: [Vector3::zeros(); N],
+            axis: [Vector3::zeros(); N],
+            com: [Vector3::zeros(); N],
+        };
+        let mut rotation = Matrix3::<T>::identity();
+        let mut position = Vector3::<T>::zeros();
+        for (i, link) in self.links.iter().enumerate() {
+            let local = link.local_rotation(q[i]);
+            if i == 0 {
+                // The base frame is the world frame: skip the products with the identity.
+                position = link.origin_translation.map(T::from);
+                frames.axis[i] = (link.origin_rotation * link.axis).map(T::from);
+                rotation = local;
+            } else {
+                position += mul3_const(&rotation, &link.origin_translation);
+                frames.axis[i] = mul3_const(&rotation, &(link.origin_rotation * link.axis));
+                rotation = mul3(&rotation, &local);
+            }
+            frames.rotation[i] = rotation;
+            frames.origin[i] = position;
+            frames.com[i] = position + mul3_const(&rotation, &link.com);
+        }
+        frames
+    }
+
+    /// D(q) and V(q) from one forward-kinematics pass.
+    ///
+    /// D(q) = Σ_i m_i J_vᵢᵀ J_vᵢ + J_ωᵢᵀ R_i I_i R_iᵀ J_ωᵢ, with J_vᵢ column j
+    /// = z_j × (c_i − o_j) and J_ωᵢ column j = z_j for j ≤ i; V(q) = −Σ_i m_i gᵀ c_i(q).
+    pub fn mass_matrix_and_potential<T: Real>(&self, q: &SVector<T, N>) -> (SMatrix<T, N, N>, T) {
+        let f = self.frames(q);
+        let mut d = SMatrix::<T, N, N>::zeros();
+        let mut potential = T::zero();
+        let mut v = [Vector3::<T>::zeros(); N];
+        let mut w = [Vector3::<T>::zeros(); N];
+        for (i, link) in self.links.iter().enumerate() {
+            potential -= (f.com[i].x * self.gravity.x
+                + f.com[i].y * self.gravity.y
+                + f.com[i].z * self.gravity.z)
+                * link.mass;
+            for j in 0..=i {
+                v[j] = cross3(&f.axis[j], &(f.com[i] - f.origin[j]));
+                // The joint axis in link i's frame, where the inertia tensor is constant;
+                // link i's own axis is fixed there.
+                w[j] = if j == i {
+                    link.axis.map(T::from)
+                } else {
+                    mul3_transpose(&f.rotation[i], &f.axis[j])
+                };
+            }
+            for j in 0..=i {
+                let iw = const_mul3(&link.inertia, &w[j]);
+                for k in 0..=j {
+                    let djk = dot3(&v[j], &v[k]) * link.mass + dot3(&w[k], &iw);
+                    d[(j, k)] += djk;
+                    if j != k {
+                        d[(k, j)] += djk;
+                    }
+                }
+            }
+        }
+        (d, potential)
+    }
+
+    /// Link inertia matrix D(q).
+    pub fn mass_matrix<T: Real>(&self, q: &SVector<T, N>) -> SMatrix<T, N, N> {
+        self.mass_matrix_and_potential(q).0
+    }
+
+    /// Gravitational potential V(q), J.
+    pub fn potential<T: Real>(&self, q: &SVector<T, N>) -> T {
+        self.mass_matrix_and_potential(q).1
+    }
+
+    /// D, ∂D/∂q and g = ∇V by forward-mode AD: one pass over `Dual<T>` per joint, each
+    /// seeded along one q_k.
+    pub fn inertia_jet<T: Real>(&self, q: &SVector<T, N>) -> InertiaJet<T, N> {
+        let mut jet = InertiaJet {
+            d: SMatrix::zeros(),
+            d_partial: [SMatrix::zeros(); N],
+            g: SVector::zeros(),
+        };
+        for k in 0..N {
+            let seeded: SVector<Dual<T>, N> = SVector::from_fn(|i, _| {
+                if i == k {
+                    Dual::new(q[i], T::one())
+                } else {
+                    Dual::from_re(q[i])
+                }
+            });
+            let (d, v) = self.mass_matrix_and_potential(&seeded);
+            if k == 0 {
+                jet.d = d.map(|x| x.re);
+            }
+            jet.d_partial[k] = d.map(|x| x.eps);
+            jet.g[k] = v.eps;
+        }
+        jet
+    }
+}

@@ -1,0 +1,787 @@
+//! Robot descriptions on disk: a URDF for the links and, beside it, a TOML file with the
+//! flexible-joint data the URDF has no place for (rotor inertia J and stiffness K per
+//! joint), named stiffness sets and controller gains. `models/README.md` documents the
+//! format.
+//!
+//! Loading is the first validation stage: what comes out is a serial chain of revolute
+//! joints with physical parameters, or a one-line [`ModelError`] naming the problem.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Matrix3, Rotation3, SVector, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use super::{Chain, FlexibleJointRobot, Link};
+
+/// Standard gravity, m/s².
+pub const STANDARD_GRAVITY: f64 = 9.81;
+
+/// Everything that can be wrong with a robot description.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// A file could not be read.
+    #[error("cannot read {path}: {cause}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        cause: std::io::Error,
+    },
+    /// The TOML file is not valid TOML or does not have the expected fields.
+    #[error("{path}:{line}:{column}: {message}")]
+    Toml {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the problem.
+        line: usize,
+        /// 1-based column of the problem.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// The URDF is not valid XML or not a URDF robot.
+    #[error("{path}: malformed URDF: {message}")]
+    Urdf {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// The URDF does not form a tree with one root.
+    #[error("{path}: expected one root link, found {found}")]
+    Root {
+        /// The file.
+        path: PathBuf,
+        /// The root links found (none, or several).
+        found: String,
+    },
+    /// A link has more than one child joint.
+    #[error("link '{link}' has {children} child joints: only serial chains are supported")]
+    Branch {
+        /// The link.
+        link: String,
+        /// How many child joints it has.
+        children: usize,
+    },
+    /// A joint of a type the Spong model does not cover.
+    #[error(
+        "joint '{joint}' is {kind}: only revolute and continuous joints (and fixed ones) are supported"
+    )]
+    JointType {
+        /// The joint.
+        joint: String,
+        /// Its URDF type.
+        kind: String,
+    },
+    /// The URDF has no revolute joint at all.
+    #[error("{path}: no revolute joint: nothing to control")]
+    NoJoint {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A joint axis of zero length.
+    #[error("joint '{joint}' has a zero axis")]
+    ZeroAxis {
+        /// The joint.
+        joint: String,
+    },
+    /// The TOML names a joint the URDF does not have (or not as a revolute joint).
+    #[error("{path}: unknown joint '{name}' (the URDF's revolute joints are {known})")]
+    UnknownJoint {
+        /// The TOML file.
+        path: PathBuf,
+        /// The name it used.
+        name: String,
+        /// The names that exist.
+        known: String,
+    },
+    /// A revolute joint of the URDF without flexible-joint data in the TOML.
+    #[error("{path}: no [[joints]] entry for joint '{name}'")]
+    MissingJoint {
+        /// The TOML file.
+        path: PathBuf,
+        /// The joint without data.
+        name: String,
+    },
+    /// A parameter that must be positive and finite is not.
+    #[error("{owner}: {quantity} must be positive, got {value}")]
+    NotPositive {
+        /// The joint, link or option it belongs to.
+        owner: String,
+        /// What it is ("stiffness", "rotor inertia", "mass", …).
+        quantity: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// An inertia tensor that no rigid body can have.
+    #[error("link '{link}': non-physical inertia tensor ({reason})")]
+    Inertia {
+        /// The link.
+        link: String,
+        /// Which condition fails.
+        reason: String,
+    },
+    /// A vector of per-joint values of the wrong length.
+    #[error("{what}: expected {expected} values (one per joint), got {got}")]
+    Length {
+        /// What the vector is.
+        what: String,
+        /// The number of joints.
+        expected: usize,
+        /// The number given.
+        got: usize,
+    },
+    /// A stiffness set name that the model file does not define.
+    #[error("unknown stiffness set '{name}' (the model defines {known})")]
+    UnknownStiffnessSet {
+        /// The name given.
+        name: String,
+        /// The sets that exist.
+        known: String,
+    },
+    /// More joints than the harness is compiled for.
+    #[error("{path}: {dof} joints; flexjoint supports chains of 1 to {max} joints")]
+    TooManyJoints {
+        /// The URDF.
+        path: PathBuf,
+        /// Its number of revolute joints.
+        dof: usize,
+        /// The largest supported.
+        max: usize,
+    },
+}
+
+/// Plane of motion of a planar arm whose joint axes are the base z axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Plane {
+    /// Gravity along −z, the joint axes: g(q) = 0 for the planar arm.
+    Horizontal,
+    /// Gravity along −y, in the plane of motion.
+    Vertical,
+}
+
+impl Plane {
+    /// Gravitational acceleration in the base frame, m/s².
+    pub fn gravity(self) -> Vector3<f64> {
+        match self {
+            Plane::Horizontal => Vector3::new(0.0, 0.0, -STANDARD_GRAVITY),
+            Plane::Vertical => Vector3::new(0.0, -STANDARD_GRAVITY, 0.0),
+        }
+    }
+
+    /// Lower-case name, as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Plane::Horizontal => "horizontal",
+            Plane::Vertical => "vertical",
+        }
+    }
+}
+
+/// A visual shape of a link, for the MJCF and the 3D view.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Visual {
+    /// Pose of the shape in its link's frame.
+    pub origin: Isometry3<f64>,
+    /// The shape.
+    pub shape: Shape,
+    /// Colour, RGBA in [0, 1].
+    pub rgba: [f64; 4],
+}
+
+/// Geometric primitives the harness can draw (URDF meshes are skipped).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Shape {
+    /// Full side lengths, m.
+    Box([f64; 3]),
+    /// Radius and length along the local z axis, m.
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+        /// Length, m.
+        length: f64,
+    },
+    /// Radius, m.
+    Sphere(f64),
+}
+
+/// A named stiffness set, e.g. the paper's K = diag(1, 4).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessSet {
+    /// Short name used on the command line and in reports.
+    pub name: String,
+    /// K_i per joint, N·m/rad.
+    pub stiffness: Vec<f64>,
+}
+
+/// Controller gains as written in the model file; every field is optional and
+/// `control::Gains` fills the rest with the documented defaults.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainFile {
+    /// Λ1 (diagonal), 1/s.
+    pub lambda1: Option<Vec<f64>>,
+    /// B1 (diagonal), N·m·s/rad.
+    pub b1: Option<Vec<f64>>,
+    /// Λ2 (diagonal), 1/s.
+    pub lambda2: Option<Vec<f64>>,
+    /// B2 (diagonal), N·m·s/rad.
+    pub b2: Option<Vec<f64>>,
+    /// K1 of (24) (diagonal), N·m/rad.
+    pub k1: Option<Vec<f64>>,
+    /// K2 of (24) (diagonal), N·m·s/rad.
+    pub k2: Option<Vec<f64>>,
+    /// The backstepping gain c of (25), (26).
+    pub backstepping_c: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFile {
+    name: Option<String>,
+    urdf: PathBuf,
+    joints: Vec<JointData>,
+    #[serde(default)]
+    stiffness_sets: Vec<StiffnessSet>,
+    #[serde(default)]
+    gains: GainFile,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointData {
+    name: String,
+    rotor_inertia: f64,
+    stiffness: f64,
+}
+
+/// A loaded and validated robot description: the links of a serial chain, their
+/// visuals and the flexible-joint data, with the source texts kept for provenance.
+#[derive(Clone, Debug)]
+pub struct Description {
+    /// Robot name (TOML `name`, else the URDF's).
+    pub name: String,
+    /// The TOML file.
+    pub model_path: PathBuf,
+    /// The URDF it points to.
+    pub urdf_path: PathBuf,
+    /// Text of the TOML file.
+    pub model_text: String,
+    /// Text of the URDF.
+    pub urdf_text: String,
+    /// Revolute links from the base outwards, fixed children folded in.
+    pub links: Vec<Link>,
+    /// Visuals of the base (world frame).
+    pub base_visuals: Vec<Visual>,
+    /// Visuals of each moving link, in its frame.
+    pub visuals: Vec<Vec<Visual>>,
+    /// J_i, kg·m².
+    pub rotor_inertia: Vec<f64>,
+    /// Nominal K_i, N·m/rad (the value written into the MJCF).
+    pub stiffness: Vec<f64>,
+    /// Named stiffness sets; campaigns without an explicit stiffness run each.
+    pub stiffness_sets: Vec<StiffnessSet>,
+    /// Gains given in the model file.
+    pub gains: GainFile,
+}
+
+/// The largest chain the harness is compiled for (see `experiment::dispatch`).
+pub const MAX_DOF: usize = 6;
+
+impl Description {
+    /// Loads a model TOML and the URDF it names (relative to the TOML's folder).
+    pub fn load(model_path: &Path) -> Result<Description, ModelError> {
+        let model_text = read(model_path)?;
+        let file: ModelFile =
+            toml::from_str(&model_text).map_err(|e| toml_error(model_path, &model_text, &e))?;
+        let urdf_path = model_path
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(&file.urdf);
+        let urdf_text = read(&urdf_path)?;
+        let urdf = urdf_rs::read_from_string(&urdf_text).map_err(|e| ModelError::Urdf {
+            path: urdf_path.clone(),
+            message: one_line(&e.to_string()),
+        })?;
+        let tree = walk_chain(&urdf, &urdf_path)?;
+        if tree.links.len() > MAX_DOF {
+            return Err(ModelError::TooManyJoints {
+                path: urdf_path,
+                dof: tree.links.len(),
+                max: MAX_DOF,
+            });
+        }
+
+        let known = || {
+            tree.links
+                .iter()
+                .map(|l| format!("'{}'", l.joint))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        for data in &file.joints {
+            if !tree.links.iter().any(|l| l.joint == data.name) {
+                return Err(ModelError::UnknownJoint {
+                    path: model_path.into(),
+                    name: data.name.clone(),
+                    known: known(),
+                });
+            }
+        }
+        let mut rotor_inertia = Vec::new();
+        let mut stiffness = Vec::new();
+        for link in &tree.links {
+            let data = file
+                .joints
+                .iter()
+                .find(|d| d.name == link.joint)
+                .ok_or_else(|| ModelError::MissingJoint {
+                    path: model_path.into(),
+                    name: link.joint.clone(),
+                })?;
+            let owner = format!("joint '{}'", data.name);
+            rotor_inertia.push(positive(&owner, "rotor inertia", data.rotor_inertia)?);
+            stiffness.push(positive(&owner, "stiffness", data.stiffness)?);
+        }
+        let dof = tree.links.len();
+        for set in &file.stiffness_sets {
+            check_stiffness(
+                &format!("stiffness set '{}'", set.name),
+                &set.stiffness,
+                dof,
+            )?;
+        }
+        Ok(Description {
+            name: file.name.unwrap_or_else(|| urdf.name.clone()),
+            model_path: model_path.into(),
+            urdf_path,
+            model_text,
+            urdf_text,
+            links: tree.links,
+            base_visuals: tree.base_visuals,
+            visuals: tree.visuals,
+            rotor_inertia,
+            stiffness,
+            stiffness_sets: file.stiffness_sets,
+            gains: file.gains,
+        })
+    }
+
+    /// Number of revolute joints n.
+    pub fn dof(&self) -> usize {
+        self.links.len()
+    }
+
+    /// Names of the revolute joints, base outwards.
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.links.iter().map(|l| l.joint.as_str()).collect()
+    }
+
+    /// The stiffness sets to run when the user names none: the model's sets, or its
+    /// nominal stiffness if it defines none.
+    pub fn default_stiffness_sets(&self) -> Vec<StiffnessSet> {
+        if self.stiffness_sets.is_empty() {
+            vec![StiffnessSet {
+                name: "nominal".into(),
+                stiffness: self.stiffness.clone(),
+            }]
+        } else {
+            self.stiffness_sets.clone()
+        }
+    }
+
+    /// Resolves a command-line stiffness: a set name, or comma-separated values.
+    pub fn stiffness_set(&self, spec: &str) -> Result<StiffnessSet, ModelError> {
+        if let Some(set) = self.stiffness_sets.iter().find(|s| s.name == spec) {
+            return Ok(set.clone());
+        }
+        let values: Result<Vec<f64>, _> =
+            spec.split(',').map(|v| v.trim().parse::<f64>()).collect();
+        let Ok(values) = values else {
+            let known = self
+                .stiffness_sets
+                .iter()
+                .map(|s| format!("'{}'", s.name))
+                .collect::<Vec<_>>();
+            let known = if known.is_empty() {
+                "none".to_string()
+            } else {
+                known.join(", ")
+            };
+            return Err(ModelError::UnknownStiffnessSet {
+                name: spec.into(),
+                known,
+            });
+        };
+        check_stiffness("--stiffness", &values, self.dof())?;
+        Ok(StiffnessSet {
+            name: values
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+            stiffness: values,
+        })
+    }
+
+    /// The robot with `N` joints in the given plane with stiffness K.
+    ///
+    /// `N` must equal [`Description::dof`]; `experiment::dispatch` picks it.
+    pub fn robot<const N: usize>(
+        &self,
+        plane: Plane,
+        stiffness: &[f64],
+    ) -> Result<FlexibleJointRobot<N>, ModelError> {
+        if self.dof() != N {
+            return Err(ModelError::Length {
+                what: format!("{} joints", self.name),
+                expected: N,
+                got: self.dof(),
+            });
+        }
+        check_stiffness("stiffness", stiffness, N)?;
+        Ok(FlexibleJointRobot {
+            chain: Chain {
+                links: std::array::from_fn(|i| self.links[i].clone()),
+                gravity: plane.gravity(),
+            },
+            rotor_inertia: SVector::from_column_slice(&self.rotor_inertia),
+            stiffness: SVector::from_column_slice(stiffness),
+        })
+    }
+}
+
+fn read(path: &Path) -> Result<String, ModelError> {
+    std::fs::read_to_string(path).map_err(|cause| ModelError::Read {
+        path: path.into(),
+        cause,
+    })
+}
+
+fn toml_error(path: &Path, text: &str, error: &toml::de::Error) -> ModelError {
+    let offset = error.span().map_or(0, |s| s.start);
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before
+        .rfind('\n')
+        .map_or(before.len(), |i| before.len() - i - 1)
+        + 1;
+    ModelError::Toml {
+        path: path.into(),
+        line,
+        column,
+        message: one_line(error.message()),
+    }
+}
+
+/// Joins a multi-line message into one line.
+fn one_line(message: &str) -> String {
+    message.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+fn positive(owner: &str, quantity: &'static str, value: f64) -> Result<f64, ModelError> {
+    if value > 0.0 && value.is_finite() {
+        Ok(value)
+    } else {
+        Err(ModelError::NotPositive {
+            owner: owner.into(),
+            quantity,
+            value,
+        })
+    }
+}
+
+fn check_stiffness(what: &str, values: &[f64], dof: usize) -> Result<(), ModelError> {
+    if values.len() != dof {
+        return Err(ModelError::Length {
+            what: what.into(),
+            expected: dof,
+            got: values.len(),
+        });
+    }
+    for (i, &k) in values.iter().enumerate() {
+        positive(&format!("{what}, joint {}", i + 1), "stiffness", k)?;
+    }
+    Ok(())
+}
+
+/// Mass, centre of mass and inertia about it, all in one frame.
+#[derive(Clone, Copy)]
+struct Body {
+    mass: f64,
+    com: Vector3<f64>,
+    inertia: Matrix3<f64>,
+}
+
+impl Body {
+    const EMPTY: Body = Body {
+        mass: 0.0,
+        com: Vector3::new(0.0, 0.0, 0.0),
+        inertia: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// The URDF inertial of a link, expressed in a frame where that link sits at `pose`.
+    fn from_urdf(inertial: &urdf_rs::Inertial, pose: &Isometry3<f64>) -> Body {
+        let frame = pose * isometry(&inertial.origin);
+        let i = &inertial.inertia;
+        let local = Matrix3::new(
+            i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+        );
+        let r = frame.rotation.to_rotation_matrix();
+        Body {
+            mass: inertial.mass.value,
+            com: frame.translation.vector,
+            inertia: r * local * r.transpose(),
+        }
+    }
+
+    /// The composite of two bodies (parallel-axis theorem).
+    fn merge(self, other: Body) -> Body {
+        let mass = self.mass + other.mass;
+        if mass == 0.0 {
+            return Body::EMPTY;
+        }
+        let com = (self.com * self.mass + other.com * other.mass) / mass;
+        let shift = |b: &Body| {
+            let d = b.com - com;
+            b.inertia + (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * b.mass
+        };
+        Body {
+            mass,
+            com,
+            inertia: shift(&self) + shift(&other),
+        }
+    }
+}
+
+fn isometry(pose: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = pose.xyz.0;
+    let [roll, pitch, yaw] = pose.rpy.0;
+    // URDF rpy: fixed-axis roll about x, then pitch about y, then yaw about z.
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+    )
+}
+
+struct Tree {
+    links: Vec<Link>,
+    base_visuals: Vec<Visual>,
+    visuals: Vec<Vec<Visual>>,
+}
+
+/// Walks the URDF from its root. Fixed joints are folded into the link before them: a
+/// fixed subtree without revolute joints (a sensor, a tool frame) is merged whole, and a
+/// fixed joint that leads on to revolute ones just moves the next joint's frame.
+fn walk_chain(urdf: &urdf_rs::Robot, path: &Path) -> Result<Tree, ModelError> {
+    let roots: Vec<&urdf_rs::Link> = urdf
+        .links
+        .iter()
+        .filter(|l| !urdf.joints.iter().any(|j| j.child.link == l.name))
+        .collect();
+    if roots.len() != 1 {
+        let found = if roots.is_empty() {
+            "none".to_string()
+        } else {
+            roots
+                .iter()
+                .map(|l| format!("'{}'", l.name))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        return Err(ModelError::Root {
+            path: path.into(),
+            found,
+        });
+    }
+    let walker = Walker { urdf, path };
+    let mut tree = Tree {
+        links: Vec::new(),
+        base_visuals: Vec::new(),
+        visuals: Vec::new(),
+    };
+    // The base collects what is rigidly fixed to the world; its mass plays no part.
+    let mut base = Body::EMPTY;
+    let mut bodies: Vec<Body> = Vec::new();
+    let mut current = roots[0];
+    // Pose of `current` in the frame of the last revolute link (or of the base).
+    let mut pose = Isometry3::identity();
+    loop {
+        let (body, visuals) = match bodies.last_mut() {
+            Some(body) => (
+                body,
+                tree.visuals.last_mut().expect("one visual list per body"),
+            ),
+            None => (&mut base, &mut tree.base_visuals),
+        };
+        walker.fold(current, &pose, body, visuals)?;
+        let onward: Vec<&urdf_rs::Joint> = walker
+            .children(current)
+            .into_iter()
+            .filter(|j| {
+                j.joint_type != urdf_rs::JointType::Fixed || !walker.is_rigid(&j.child.link)
+            })
+            .collect();
+        let joint = match onward.as_slice() {
+            [] => break,
+            [joint] => *joint,
+            _ => {
+                return Err(ModelError::Branch {
+                    link: current.name.clone(),
+                    children: onward.len(),
+                });
+            }
+        };
+        let child = walker.link(&joint.child.link, &joint.name)?;
+        use urdf_rs::JointType as T;
+        match joint.joint_type {
+            T::Fixed => pose *= isometry(&joint.origin),
+            T::Revolute | T::Continuous => {
+                let origin = pose * isometry(&joint.origin);
+                let axis = Vector3::from(joint.axis.xyz.0);
+                if axis.norm() == 0.0 {
+                    return Err(ModelError::ZeroAxis {
+                        joint: joint.name.clone(),
+                    });
+                }
+                pose = Isometry3::identity();
+                bodies.push(Body::EMPTY);
+                tree.visuals.push(Vec::new());
+                tree.links.push(Link {
+                    joint: joint.name.clone(),
+                    name: child.name.clone(),
+                    origin_rotation: *Rotation3::from(origin.rotation).matrix(),
+                    origin_translation: origin.translation.vector,
+                    axis: axis.normalize(),
+                    mass: 0.0,
+                    com: Vector3::zeros(),
+                    inertia: Matrix3::zeros(),
+                });
+            }
+            ref other => {
+                return Err(ModelError::JointType {
+                    joint: joint.name.clone(),
+                    kind: format!("{other:?}").to_lowercase(),
+                });
+            }
+        }
+        current = child;
+    }
+    if tree.links.is_empty() {
+        return Err(ModelError::NoJoint { path: path.into() });
+    }
+    for (link, body) in tree.links.iter_mut().zip(bodies) {
+        check_inertia(&link.name, &body)?;
+        link.mass = body.mass;
+        link.com = body.com;
+        link.inertia = body.inertia;
+    }
+    Ok(tree)
+}
+
+/// Lookups in one URDF.
+struct Walker<'a> {
+    urdf: &'a urdf_rs::Robot,
+    path: &'a Path,
+}
+
+impl<'a> Walker<'a> {
+    fn children(&self, link: &urdf_rs::Link) -> Vec<&'a urdf_rs::Joint> {
+        self.urdf
+            .joints
+            .iter()
+            .filter(|j| j.parent.link == link.name)
+            .collect()
+    }
+
+    fn link(&self, name: &str, joint: &str) -> Result<&'a urdf_rs::Link, ModelError> {
+        self.urdf
+            .links
+            .iter()
+            .find(|l| l.name == name)
+            .ok_or_else(|| ModelError::Urdf {
+                path: self.path.into(),
+                message: format!("joint '{joint}' names a missing child link '{name}'"),
+            })
+    }
+
+    /// Whether everything below `link` is attached by fixed joints.
+    fn is_rigid(&self, link: &str) -> bool {
+        self.urdf
+            .joints
+            .iter()
+            .filter(|j| j.parent.link == link)
+            .all(|j| j.joint_type == urdf_rs::JointType::Fixed && self.is_rigid(&j.child.link))
+    }
+
+    /// Adds `link` at `pose`, and the rigid subtrees fixed to it, to a body and its visuals.
+    fn fold(
+        &self,
+        link: &urdf_rs::Link,
+        pose: &Isometry3<f64>,
+        body: &mut Body,
+        visuals: &mut Vec<Visual>,
+    ) -> Result<(), ModelError> {
+        *body = body.merge(Body::from_urdf(&link.inertial, pose));
+        visuals.extend(visuals_of(link, pose));
+        for joint in self.children(link) {
+            if joint.joint_type == urdf_rs::JointType::Fixed && self.is_rigid(&joint.child.link) {
+                let child = self.link(&joint.child.link, &joint.name)?;
+                self.fold(child, &(pose * isometry(&joint.origin)), body, visuals)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A rigid body needs positive mass and principal moments that are positive and obey
+/// the triangle inequality A + B ≥ C (MuJoCo checks the same).
+fn check_inertia(link: &str, body: &Body) -> Result<(), ModelError> {
+    positive(&format!("link '{link}'"), "mass", body.mass)?;
+    let moments = body.inertia.symmetric_eigenvalues();
+    let (a, b, c) = (moments[0], moments[1], moments[2]);
+    if moments.iter().any(|&m| m.is_nan() || m <= 0.0) {
+        return Err(ModelError::Inertia {
+            link: link.into(),
+            reason: format!("principal moments {a:e}, {b:e}, {c:e} must be positive"),
+        });
+    }
+    let tolerance = 1e-12 * (a + b + c);
+    if a + b < c - tolerance || a + c < b - tolerance || b + c < a - tolerance {
+        return Err(ModelError::Inertia {
+            link: link.into(),
+            reason: format!("principal moments {a:e}, {b:e}, {c:e} violate A + B ≥ C"),
+        });
+    }
+    Ok(())
+}
+
+fn visuals_of(link: &urdf_rs::Link, pose: &Isometry3<f64>) -> Vec<Visual> {
+    link.visual
+        .iter()
+        .filter_map(|v| {
+            let shape = match v.geometry {
+                urdf_rs::Geometry::Box { size } => Shape::Box(size.0),
+                urdf_rs::Geometry::Cylinder { radius, length } => {
+                    Shape::Cylinder { radius, length }
+                }
+                urdf_rs::Geometry::Sphere { radius } => Shape::Sphere(radius),
+                urdf_rs::Geometry::Capsule { radius, length } => Shape::Cylinder { radius, length },
+                urdf_rs::Geometry::Mesh { .. } => return None,
+            };
+            let rgba = v
+                .material
+                .as_ref()
+                .and_then(|m| m.color.as_ref())
+                .map_or([0.6, 0.6, 0.6, 1.0], |c| c.rgba.0);
+            Some(Visual {
+                origin: pose * isometry(&v.origin),
+                shape,
+                rgba,
+            })
+        })
+        .collect()
+}

@@ -1,0 +1,255 @@
+//! The robot: a serial chain of rigid links driven through elastic joints (Spong 1987).
+//!
+//! ```text
+//! D(q1) q̈1 + C(q1, q̇1) q̇1 + g(q1) = K (q2 − q1)     link dynamics
+//! J q̈2 + K (q2 − q1) = u                              motor dynamics      (1)
+//! ```
+//!
+//! [`FlexibleJointRobot`] is the model (immutable parameters), [`State`] the data. The
+//! same [`Plant`] interface also carries the rigid robot of the Slotine–Li baseline,
+//! (D + J) q̈ + C q̇ + g = u, so that one integrator serves both.
+
+pub mod chain;
+pub mod description;
+
+use nalgebra::SVector;
+use num_dual::Dual2_64;
+
+use crate::scalar::{Real, lift, mat_vec, solve_spd, time_jet};
+pub use chain::{Chain, Frames, InertiaJet, Link};
+pub use description::{Description, ModelError, Plane};
+
+/// Plant state x = (q1, q̇1, q2, q̇2): link angles and velocities, motor angles and
+/// velocities reflected through the gears (rad, rad/s; n each).
+///
+/// The same type holds a time derivative ẋ (then `q1` holds q̇1, `dq1` holds q̈1, …).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct State<const N: usize> {
+    /// Link angles q1, rad.
+    pub q1: SVector<f64, N>,
+    /// Link velocities q̇1, rad/s.
+    pub dq1: SVector<f64, N>,
+    /// Motor angles q2, rad.
+    pub q2: SVector<f64, N>,
+    /// Motor velocities q̇2, rad/s.
+    pub dq2: SVector<f64, N>,
+}
+
+impl<const N: usize> State<N> {
+    /// The four blocks in the order (q1, q̇1, q2, q̇2).
+    pub fn blocks(&self) -> [&SVector<f64, N>; 4] {
+        [&self.q1, &self.dq1, &self.q2, &self.dq2]
+    }
+
+    /// `self + h·d`, the update every explicit integrator is made of.
+    pub fn add_scaled(&self, h: f64, d: &State<N>) -> State<N> {
+        State {
+            q1: self.q1 + d.q1 * h,
+            dq1: self.dq1 + d.dq1 * h,
+            q2: self.q2 + d.q2 * h,
+            dq2: self.dq2 + d.dq2 * h,
+        }
+    }
+
+    /// Packs into a flat slice (q1, q̇1, q2, q̇2), 4n entries.
+    pub fn write_to(&self, out: &mut [f64]) {
+        for (b, block) in self.blocks().into_iter().enumerate() {
+            out[b * N..(b + 1) * N].copy_from_slice(block.as_slice());
+        }
+    }
+
+    /// Unpacks from a flat slice written by [`State::write_to`].
+    pub fn read_from(values: &[f64]) -> State<N> {
+        let block = |b: usize| SVector::from_column_slice(&values[b * N..(b + 1) * N]);
+        State {
+            q1: block(0),
+            dq1: block(1),
+            q2: block(2),
+            dq2: block(3),
+        }
+    }
+
+    /// max |x_i − y_i| over all 4n entries.
+    pub fn max_difference(&self, other: &State<N>) -> f64 {
+        self.blocks()
+            .into_iter()
+            .zip(other.blocks())
+            .map(|(a, b)| (a - b).amax())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// The link motion of [`FlexibleJointRobot::link_motion`].
+#[derive(Clone, Copy, Debug)]
+pub struct LinkMotion<const N: usize> {
+    /// a1 = q̈1, rad/s².
+    pub a1: SVector<f64, N>,
+    /// j1 = q1⁽³⁾, rad/s³.
+    pub j1: SVector<f64, N>,
+    /// D(q1), ∂D/∂q1 and g(q1) with their first two time derivatives.
+    pub inertia: InertiaJet<Dual2_64, N>,
+}
+
+/// Anything an explicit integrator can advance: ẋ = f(x, u).
+pub trait Plant<const N: usize>: Send + Sync {
+    /// The state derivative under the torque `u` (N·m, one per motor).
+    fn derivative(&self, x: &State<N>, u: &SVector<f64, N>) -> State<N>;
+
+    /// Total energy (kinetic + elastic + gravitational), J.
+    fn energy(&self, x: &State<N>) -> f64;
+}
+
+/// The Spong model of an n-joint flexible-joint robot.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlexibleJointRobot<const N: usize> {
+    /// The rigid links.
+    pub chain: Chain<N>,
+    /// Rotor inertias J reflected to the link side, kg·m² (diagonal of J).
+    pub rotor_inertia: SVector<f64, N>,
+    /// Joint stiffnesses K, N·m/rad (diagonal of K).
+    pub stiffness: SVector<f64, N>,
+}
+
+impl<const N: usize> FlexibleJointRobot<N> {
+    /// a1 = q̈1 = D⁻¹ (K (q2 − q1) − C q̇1 − g), from (1), given the inertia jet of D
+    /// at q1; a function of (q1, q̇1, q2), for any scalar.
+    pub fn link_acceleration_with<T: Real>(
+        &self,
+        inertia: &InertiaJet<T, N>,
+        q1: &SVector<T, N>,
+        dq1: &SVector<T, N>,
+        q2: &SVector<T, N>,
+    ) -> SVector<T, N> {
+        let spring = (q2 - q1).component_mul(&lift(&self.stiffness));
+        solve_spd(
+            &inertia.d,
+            &(spring - mat_vec(&inertia.coriolis(dq1), dq1) - inertia.g),
+        )
+    }
+
+    /// a1 = q̈1 at the state x.
+    pub fn link_acceleration(&self, x: &State<N>) -> SVector<f64, N> {
+        self.link_acceleration_with(&self.chain.inertia_jet(&x.q1), &x.q1, &x.dq1, &x.q2)
+    }
+
+    /// The link motion along the flow at x, computed from the state without
+    /// differentiating a measurement: a1, j1 = q1⁽³⁾, and D, ∂D/∂q, g as second-order
+    /// time jets along q1(t) (seeded (q1, q̇1, a1)), which the controllers' u̇_R and ü_R
+    /// are made of.
+    pub fn link_motion(&self, x: &State<N>) -> LinkMotion<N> {
+        let a1 = self.link_acceleration(x);
+        let q1 = time_jet(&x.q1, &x.dq1, &a1);
+        let inertia = self.chain.inertia_jet(&q1);
+        // a1 on time jets: its first derivative is j1. (The second is not q1⁽⁴⁾: the
+        // seeds of q̇1 and q2 leave their second derivatives at zero.)
+        let zero = SVector::zeros();
+        let a1_jet = self.link_acceleration_with(
+            &inertia,
+            &q1,
+            &time_jet(&x.dq1, &a1, &zero),
+            &time_jet(&x.q2, &x.dq2, &zero),
+        );
+        LinkMotion {
+            a1,
+            j1: a1_jet.map(|v| v.v1),
+            inertia,
+        }
+    }
+
+    /// q̈2 = J⁻¹ (u − K (q2 − q1)), from (1).
+    pub fn motor_acceleration(&self, x: &State<N>, u: &SVector<f64, N>) -> SVector<f64, N> {
+        (u - self.spring_torque(x)).component_div(&self.rotor_inertia)
+    }
+
+    /// K (q2 − q1): the torque the springs transmit to the links.
+    pub fn spring_torque(&self, x: &State<N>) -> SVector<f64, N> {
+        (x.q2 - x.q1).component_mul(&self.stiffness)
+    }
+
+    /// The state at rest with the springs preloaded to hold the links still at q1:
+    /// q2 = q1 + K⁻¹ g(q1).
+    pub fn rest_state(&self, q1: &SVector<f64, N>) -> State<N> {
+        let g = self.chain.inertia_jet(q1).g;
+        State {
+            q1: *q1,
+            dq1: SVector::zeros(),
+            q2: q1 + g.component_div(&self.stiffness),
+            dq2: SVector::zeros(),
+        }
+    }
+
+    /// The rigid robot this one tends to as K → ∞: links and rotors locked together.
+    pub fn rigid(&self) -> RigidRobot<N> {
+        RigidRobot {
+            chain: self.chain.clone(),
+            rotor_inertia: self.rotor_inertia,
+        }
+    }
+}
+
+impl<const N: usize> Plant<N> for FlexibleJointRobot<N> {
+    fn derivative(&self, x: &State<N>, u: &SVector<f64, N>) -> State<N> {
+        State {
+            q1: x.dq1,
+            dq1: self.link_acceleration(x),
+            q2: x.dq2,
+            dq2: self.motor_acceleration(x, u),
+        }
+    }
+
+    /// H = ½ q̇1ᵀDq̇1 + ½ q̇2ᵀJq̇2 + ½ (q2 − q1)ᵀK(q2 − q1) + V (Lemma 3: Ḣ = uᵀq̇2).
+    fn energy(&self, x: &State<N>) -> f64 {
+        let (d, potential) = self.chain.mass_matrix_and_potential(&x.q1);
+        let deflection = x.q2 - x.q1;
+        0.5 * x.dq1.dot(&(d * x.dq1))
+            + 0.5 * x.dq2.dot(&x.dq2.component_mul(&self.rotor_inertia))
+            + 0.5 * deflection.dot(&deflection.component_mul(&self.stiffness))
+            + potential
+    }
+}
+
+/// The rigid-joint robot (D(q) + J) q̈ + C q̇ + g = u of the Slotine–Li baseline.
+///
+/// As a [`Plant`] it keeps q2 = q1 and q̇2 = q̇1, so that every engine reports the same
+/// coordinates.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigidRobot<const N: usize> {
+    /// The rigid links.
+    pub chain: Chain<N>,
+    /// Rotor inertias J, kg·m², added to the diagonal of D.
+    pub rotor_inertia: SVector<f64, N>,
+}
+
+impl<const N: usize> RigidRobot<N> {
+    /// q̈ = (D + J)⁻¹ (u − C q̇ − g).
+    pub fn acceleration(
+        &self,
+        q: &SVector<f64, N>,
+        dq: &SVector<f64, N>,
+        u: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let jet = self.chain.inertia_jet(q);
+        let inertia = jet.d + nalgebra::SMatrix::from_diagonal(&self.rotor_inertia);
+        solve_spd(&inertia, &(u - mat_vec(&jet.coriolis(dq), dq) - jet.g))
+    }
+}
+
+impl<const N: usize> Plant<N> for RigidRobot<N> {
+    fn derivative(&self, x: &State<N>, u: &SVector<f64, N>) -> State<N> {
+        let ddq = self.acceleration(&x.q1, &x.dq1, u);
+        State {
+            q1: x.dq1,
+            dq1: ddq,
+            q2: x.dq1,
+            dq2: ddq,
+        }
+    }
+
+    /// ½ q̇ᵀ(D + J)q̇ + V.
+    fn energy(&self, x: &State<N>) -> f64 {
+        let (d, potential) = self.chain.mass_matrix_and_potential(&x.q1);
+        0.5 * x.dq1.dot(&(d * x.dq1))
+            + 0.5 * x.dq1.dot(&x.dq1.component_mul(&self.rotor_inertia))
+            + potential
+    }
+}

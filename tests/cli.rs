@@ -1,0 +1,219 @@
+//! The real binary: its outputs, and a one-line error with a non-zero exit for every kind
+//! of bad input.
+
+use crate::util::{flexjoint, scratch};
+
+#[test]
+fn json_rows_carry_the_documented_keys() {
+    let run = flexjoint(&[
+        "run",
+        "--controller",
+        "passivity,decoupling",
+        "--stiffness",
+        "A",
+        "--duration",
+        "1",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let rows: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for key in [
+        "engine",
+        "mode",
+        "controller",
+        "stiffness",
+        "rms_error",
+        "final_error",
+        "peak_torque",
+        "rms_torque",
+        "torque_variation",
+        "diverged_at",
+        "diverged_signal",
+    ] {
+        assert!(rows[0].get(key).is_some(), "missing key {key}");
+    }
+    assert_eq!(rows[0]["engine"], "analytic");
+    assert_eq!(rows[0]["mode"], "sampled");
+    assert_eq!(rows[0]["controller"], "passivity");
+    assert_eq!(rows[1]["controller"], "decoupling");
+    assert_eq!(rows[0]["stiffness"], serde_json::json!([1.0, 4.0]));
+    assert!(rows[0]["diverged_at"].is_null());
+}
+
+#[test]
+fn the_rigid_baseline_runs_on_the_rigid_engine() {
+    let run = flexjoint(&[
+        "--controller",
+        "slotine-li",
+        "--stiffness",
+        "B",
+        "--duration",
+        "1",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let rows: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
+    assert_eq!(rows[0]["engine"], "rigid");
+}
+
+#[test]
+fn csv_time_series_has_one_row_per_control_period() {
+    let dir = scratch("cli-csv");
+    let path = dir.join("run.csv");
+    let run = flexjoint(&[
+        "run",
+        "--controller",
+        "passivity",
+        "--stiffness",
+        "B",
+        "--duration",
+        "0.5",
+        "--csv",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(
+        lines[0],
+        "t,q1_1,dq1_1,q2_1,dq2_1,u_1,q1d_1,q1_2,dq1_2,q2_2,dq2_2,u_2,q1d_2"
+    );
+    assert_eq!(lines.len(), 1 + 501);
+    let first: Vec<f64> = lines[1].split(',').map(|v| v.parse().unwrap()).collect();
+    // arm.md's start: q1(0) = q1d(0) + [0.2, −0.2] = [0.2, −0.2], at rest.
+    assert_eq!(first[..7], [0.0, 0.2, 0.0, 0.2, 0.0, first[5], 0.0]);
+    assert_eq!(first[7], -0.2);
+    let last: Vec<f64> = lines[501].split(',').map(|v| v.parse().unwrap()).collect();
+    assert!((last[0] - 0.5).abs() < 1e-12);
+}
+
+#[test]
+fn a_single_diverged_run_exits_non_zero_after_writing_its_outputs() {
+    let dir = scratch("cli-diverged");
+    let path = dir.join("bs.csv");
+    let run = flexjoint(&[
+        "--controller",
+        "backstepping",
+        "--stiffness",
+        "B",
+        "--format",
+        "json",
+        "--csv",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, 3, "{}", run.stderr);
+    let rows: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
+    let at = rows[0]["diverged_at"].as_f64().unwrap();
+    assert!(
+        at > 0.0 && at <= 0.02,
+        "(25) at K = diag(400, 450) under ZOH diverged at {at} s"
+    );
+    assert!(rows[0]["diverged_signal"].as_str().unwrap().contains('_'));
+    let text = std::fs::read_to_string(&path).unwrap();
+    let rows_written = text.lines().count() - 1;
+    assert_eq!(
+        rows_written as f64,
+        (at * 1000.0).round(),
+        "every sample up to the divergence is kept"
+    );
+}
+
+#[test]
+fn a_campaign_with_a_divergence_reports_it_and_goes_on() {
+    let run = flexjoint(&["--stiffness", "B", "--duration", "1", "--format", "json"]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let rows: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 6);
+    let diverged: Vec<&str> = rows
+        .iter()
+        .filter(|r| !r["diverged_at"].is_null())
+        .map(|r| r["controller"].as_str().unwrap())
+        .collect();
+    assert_eq!(diverged, ["backstepping"]);
+}
+
+/// Runs with bad input and returns the one line it printed.
+fn error_of(args: &[&str], code: i32) -> String {
+    let run = flexjoint(args);
+    assert_eq!(
+        run.code, code,
+        "exit code of {args:?}; stderr: {}",
+        run.stderr
+    );
+    assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
+    let lines: Vec<&str> = run.stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "not one line: {}", run.stderr);
+    lines[0].to_string()
+}
+
+#[test]
+fn bad_command_lines_get_one_line_errors() {
+    assert_eq!(
+        error_of(&["--controller", "pid"], 1),
+        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity)"
+    );
+    let engine = error_of(&["--engine", "bullet"], 2);
+    assert!(
+        engine.starts_with("flexjoint: invalid value 'bullet' for '--engine <ENGINE>'"),
+        "{engine}"
+    );
+    assert_eq!(
+        error_of(&["--duration", "0"], 1),
+        "flexjoint: --duration must be positive, got 0"
+    );
+    assert_eq!(
+        error_of(&["--rate=-100"], 1),
+        "flexjoint: --rate must be positive, got -100"
+    );
+    assert_eq!(
+        error_of(&["--dt", "nan"], 1),
+        "flexjoint: --dt must be positive, got NaN"
+    );
+    assert_eq!(
+        error_of(&["--stiffness", "C"], 1),
+        "flexjoint: unknown stiffness set 'C' (the model defines 'A', 'B')"
+    );
+    assert_eq!(
+        error_of(&["--stiffness", "0,4"], 1),
+        "flexjoint: --stiffness, joint 1: stiffness must be positive, got 0"
+    );
+    assert_eq!(
+        error_of(&["--csv", "x.csv"], 1),
+        "flexjoint: --csv needs a single --controller, got 6"
+    );
+}
+
+#[test]
+fn bad_files_get_one_line_errors() {
+    assert_eq!(
+        error_of(&["--model", "models/none.toml"], 1),
+        "flexjoint: cannot read models/none.toml: No such file or directory (os error 2)"
+    );
+    let dir = scratch("cli-bad-files");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "urdf = \"arm2.urdf\"\njoints = 3\n").unwrap();
+    let message = error_of(&["--model", bad.to_str().unwrap()], 1);
+    assert!(
+        message.starts_with(&format!("flexjoint: {}:2:10: invalid type", bad.display())),
+        "{message}"
+    );
+    assert_eq!(
+        error_of(
+            &[
+                "--controller",
+                "passivity",
+                "--stiffness",
+                "A",
+                "--csv",
+                "/nonexistent/dir/run.csv"
+            ],
+            1
+        ),
+        "flexjoint: cannot write /nonexistent/dir/run.csv: No such file or directory (os error 2)"
+    );
+}

@@ -1,0 +1,10 @@
+//! The regression tests of flexjoint: one binary, modules by theme.
+
+mod util;
+
+mod cli;
+mod convergence;
+mod jets;
+mod model;
+mod reference;
+mod theorems;

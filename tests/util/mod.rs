@@ -1,0 +1,158 @@
+//! Shared helpers: the model files, scenarios, a recorder that keeps every sample, and
+//! a runner for the real binary.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use flexjoint::control::{ControllerKind, Gains, Output};
+use flexjoint::engine::continuous::Integrator;
+use flexjoint::experiment::{Limits, Mode, RecordError, Recorder, Sample, Scenario, Timing};
+use flexjoint::reference::{Jet, Reference};
+use flexjoint::robot::{Description, FlexibleJointRobot, Plane, State};
+
+/// The paper's stiffness sets of arm.md.
+pub const SET_A: [f64; 2] = [1.0, 4.0];
+pub const SET_B: [f64; 2] = [400.0, 450.0];
+pub const SETS: [[f64; 2]; 2] = [SET_A, SET_B];
+
+/// The flexible-joint laws (all but the rigid baseline).
+pub const FLEXIBLE: [ControllerKind; 5] = [
+    ControllerKind::Decoupling,
+    ControllerKind::Backstepping,
+    ControllerKind::BacksteppingRobust,
+    ControllerKind::PassivityLb,
+    ControllerKind::Passivity,
+];
+
+pub fn model_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("models")
+        .join(name)
+}
+
+pub fn description(name: &str) -> Description {
+    Description::load(&model_path(name)).expect("the model files load")
+}
+
+pub fn arm2(stiffness: &[f64; 2], plane: Plane) -> (FlexibleJointRobot<2>, Gains<2>) {
+    let d = description("arm2.toml");
+    let robot = d.robot::<2>(plane, stiffness).unwrap();
+    let gains = Gains::new(&robot, &d.gains).unwrap();
+    (robot, gains)
+}
+
+pub fn arm3(plane: Plane) -> (FlexibleJointRobot<3>, Gains<3>) {
+    let d = description("arm3.toml");
+    let robot = d.robot::<3>(plane, &d.stiffness_sets[1].stiffness).unwrap();
+    let gains = Gains::new(&robot, &d.gains).unwrap();
+    (robot, gains)
+}
+
+/// arm.md's scenario for a law on a robot, in continuous mode with tight tolerances.
+pub fn continuous<const N: usize>(
+    robot: &FlexibleJointRobot<N>,
+    gains: &Gains<N>,
+    controller: ControllerKind,
+    duration: f64,
+    rate: f64,
+) -> Scenario<N> {
+    let reference = Reference::paper();
+    Scenario {
+        start: Scenario::paper_start(robot, &reference),
+        plant: robot.clone(),
+        model: robot.clone(),
+        gains: *gains,
+        reference,
+        controller,
+        duration,
+        timing: Timing {
+            mode: Mode::Continuous,
+            rate,
+            max_dt: 1e-3,
+            integrator: Integrator {
+                rtol: 1e-11,
+                atol: 1e-13,
+                ..Integrator::default()
+            },
+        },
+        limits: Limits::default(),
+    }
+}
+
+/// A sample kept by value.
+#[derive(Clone, Debug)]
+pub struct Kept<const N: usize> {
+    pub t: f64,
+    pub state: State<N>,
+    pub reference: Jet<N>,
+    pub output: Output<N>,
+    pub z: Vec<f64>,
+    pub lyapunov_integral: Option<f64>,
+}
+
+/// Keeps every sample.
+#[derive(Default)]
+pub struct Keep<const N: usize>(pub Vec<Kept<N>>);
+
+impl<const N: usize> Recorder<N> for Keep<N> {
+    fn record(&mut self, s: &Sample<N>) -> Result<(), RecordError> {
+        self.0.push(Kept {
+            t: s.t,
+            state: *s.state,
+            reference: *s.reference,
+            output: *s.output,
+            z: s.controller_state.to_vec(),
+            lyapunov_integral: s.lyapunov_integral,
+        });
+        Ok(())
+    }
+}
+
+/// Runs a scenario and keeps its samples; panics if it diverges.
+pub fn trajectory<const N: usize>(scenario: &Scenario<N>) -> Vec<Kept<N>> {
+    let mut keep = Keep::default();
+    let outcome = flexjoint::experiment::run(scenario, &mut keep).unwrap();
+    assert!(
+        outcome.divergence.is_none(),
+        "{:?} diverged: {:?}",
+        scenario.controller,
+        outcome.divergence
+    );
+    keep.0
+}
+
+/// |a − b| relative to a scale, with an absolute floor.
+pub fn relative(a: f64, b: f64, scale: f64) -> f64 {
+    (a - b).abs() / scale.max(1e-12)
+}
+
+/// The output of the real binary.
+pub struct Run {
+    pub code: i32,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+/// Runs `flexjoint` with arguments in the package folder.
+pub fn flexjoint(args: &[&str]) -> Run {
+    let out = Command::new(env!("CARGO_BIN_EXE_flexjoint"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs");
+    Run {
+        code: out.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
+/// A fresh scratch folder under the target directory.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
