@@ -36,6 +36,8 @@ fn scenario(controller: ControllerKind) -> Scenario<2> {
             integrator: Integrator::default(),
         },
         limits: Limits::default(),
+        effects: Vec::new(),
+        seed: 1,
     }
 }
 

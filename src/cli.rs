@@ -7,10 +7,12 @@ use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use flexjoint::control::ControllerKind;
+use flexjoint::effects::Effect;
 use flexjoint::engine::continuous::Integrator;
-use flexjoint::experiment::campaign::{self, ReferenceKind, Request};
+use flexjoint::experiment::campaign::{self, Engines, ReferenceKind, Request};
 use flexjoint::experiment::{Mode, Timing};
 use flexjoint::report;
+use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, Plane};
 
 /// Validation harness for flexible-joint robot controllers (Brogliato, Ortega & Lozano 1995).
@@ -29,12 +31,47 @@ pub struct Cli {
 enum Command {
     /// Run controllers on an engine and print a summary per run.
     Run(RunArgs),
+    /// Model files derived from a robot description.
+    #[command(subcommand)]
+    Model(ModelCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum ModelCommand {
+    /// Write the MuJoCo models (MJCF) of a description beside its TOML: <name>.xml (the
+    /// Spong model exactly) and <name>-complete.xml (rotors carried by the links).
+    Mjcf(MjcfArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct MjcfArgs {
+    /// Robot description: a TOML file beside its URDF.
+    #[arg(long, value_name = "TOML", default_value = "models/arm2.toml")]
+    model: PathBuf,
+    /// Write only this variant.
+    #[arg(long, value_enum)]
+    variant: Option<VariantArg>,
+    /// Print the MJCF of --variant to standard output instead of writing files.
+    #[arg(long, requires = "variant")]
+    stdout: bool,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum VariantArg {
+    /// Rotors on world-fixed hinges: the Spong model exactly.
+    Spong,
+    /// Rotor i carried by link i − 1 with its mass: the complete model.
+    Complete,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum EngineArg {
     /// The analytic Spong model (and the rigid model for slotine-li).
     Analytic,
+    /// MuJoCo, with the analytic model alongside in lockstep (MuJoCo rows).
+    Mujoco,
+    /// MuJoCo and the analytic model in lockstep (rows of both).
+    Both,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -109,6 +146,14 @@ struct RunArgs {
     /// Absolute tolerance of continuous mode.
     #[arg(long, default_value_t = 1e-11)]
     atol: f64,
+    /// Unmodelled effect NAME[=VALUE] on the MuJoCo side (repeatable): damping, friction,
+    /// coupling, stiffness, rotor-inertia, payload (model effects); saturation, noise,
+    /// delay (loop effects, also on --engine analytic).
+    #[arg(long = "effect", value_name = "NAME[=VALUE]")]
+    effects: Vec<String>,
+    /// Seed of the measurement noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
     /// Output format of the summary.
     #[arg(long, value_enum, default_value_t = FormatArg::Table)]
     format: FormatArg,
@@ -127,8 +172,30 @@ const DIVERGED: u8 = 3;
 pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Some(Command::Run(args)) => run(args),
+        Some(Command::Model(ModelCommand::Mjcf(args))) => mjcf(args),
         None => run(cli.run),
     }
+}
+
+fn mjcf(args: MjcfArgs) -> anyhow::Result<ExitCode> {
+    let description = Description::load(&args.model)?;
+    let variants = match args.variant {
+        None => Variant::ALL.to_vec(),
+        Some(VariantArg::Spong) => vec![Variant::Spong],
+        Some(VariantArg::Complete) => vec![Variant::Complete],
+    };
+    for variant in variants {
+        let text = mjcf::generate(&description, variant);
+        if args.stdout {
+            print!("{text}");
+        } else {
+            let path = mjcf::path(&description, variant);
+            std::fs::write(&path, text)
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            println!("{}", path.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
@@ -144,11 +211,24 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         FormatArg::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
     }
-    Ok(if rows.len() == 1 && rows[0].diverged() {
-        ExitCode::from(DIVERGED)
-    } else {
-        ExitCode::SUCCESS
-    })
+    // A single run (one law at one stiffness, on one engine or two in lockstep) that
+    // diverged is a failed command; in a campaign a divergence is a result among others.
+    let single = request.controllers.len() == 1 && request.stiffness_sets.len() == 1;
+    let diverged: Vec<&report::Row> = rows.iter().filter(|r| r.diverged()).collect();
+    if single && !diverged.is_empty() {
+        for r in diverged {
+            let (at, signal) = (
+                r.diverged_at.unwrap_or(f64::NAN),
+                r.diverged_signal.as_deref().unwrap_or(""),
+            );
+            eprintln!(
+                "flexjoint: the {} run of {} diverged at {at} s ({signal}); its outputs are written",
+                r.engine, r.controller
+            );
+        }
+        return Ok(ExitCode::from(DIVERGED));
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 impl RunArgs {
@@ -181,8 +261,20 @@ impl RunArgs {
             }
             Some(path) => Some(path),
         };
+        let effects = self
+            .effects
+            .iter()
+            .map(|e| Effect::parse(e))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Request {
             description,
+            engines: match self.engine {
+                EngineArg::Analytic => Engines::Analytic,
+                EngineArg::Mujoco => Engines::Mujoco,
+                EngineArg::Both => Engines::Both,
+            },
+            effects,
+            seed: self.seed,
             controllers,
             stiffness_sets,
             plane: match self.plane {

@@ -28,6 +28,7 @@
 #![warn(missing_docs)]
 
 pub mod control;
+pub mod effects;
 pub mod engine;
 pub mod experiment;
 pub mod log;

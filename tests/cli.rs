@@ -114,11 +114,23 @@ fn a_single_diverged_run_exits_non_zero_after_writing_its_outputs() {
     );
     assert!(rows[0]["diverged_signal"].as_str().unwrap().contains('_'));
     let text = std::fs::read_to_string(&path).unwrap();
-    let rows_written = text.lines().count() - 1;
-    assert_eq!(
-        rows_written as f64,
-        (at * 1000.0).round(),
-        "every sample up to the divergence is kept"
+    let times: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    // Every sample up to the divergence is kept: one per millisecond from 0 to the last
+    // tick whose state was still within bounds.
+    assert!(
+        times
+            .iter()
+            .enumerate()
+            .all(|(k, &t)| (t - k as f64 * 1e-3).abs() < 1e-12)
+    );
+    let last = *times.last().unwrap();
+    assert!(
+        last <= at && at - last <= 1e-3 + 1e-12,
+        "last sample at {last} s, divergence at {at} s"
     );
 }
 

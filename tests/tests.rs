@@ -6,5 +6,7 @@ mod cli;
 mod convergence;
 mod jets;
 mod model;
+#[cfg(feature = "mujoco")]
+mod mujoco;
 mod reference;
 mod theorems;

@@ -9,6 +9,8 @@
 //! - `mujoco` (feature `mujoco`): the MJCF model of the same arm in MuJoCo 3.17.
 
 pub mod continuous;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
 
 use nalgebra::SVector;
 
@@ -19,7 +21,7 @@ use crate::robot::{Plant, State};
 #[non_exhaustive]
 pub enum EngineError {
     /// The simulator itself reported a failure (MuJoCo warnings such as bad qacc).
-    #[error("{engine} at t = {time} s: {message}")]
+    #[error("{engine}: {message}")]
     Simulator {
         /// Which engine.
         engine: &'static str,

@@ -2,12 +2,16 @@
 //! one set of options, run in parallel (rayon), each run independent and deterministic,
 //! results in a fixed order whatever the thread count.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::{ForDof, Limits, Outcome, RecordError, Scenario, Timing, dispatch, run};
+use super::record::Tee;
+use super::{
+    ForDof, Limits, Mode, Outcome, RecordError, Recorder, Scenario, Timing, dispatch, run,
+};
 use crate::control::{ControllerKind, Gains};
+use crate::effects::Effect;
 use crate::log::csv::CsvRecorder;
 use crate::reference::Reference;
 use crate::report::Row;
@@ -23,11 +27,24 @@ pub enum ReferenceKind {
     RestToRest,
 }
 
+/// Which simulators.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Engines {
+    /// The analytic Spong model (the rigid model for the rigid baseline).
+    Analytic,
+    /// MuJoCo, with the analytic Spong model alongside in lockstep; MuJoCo rows only.
+    Mujoco,
+    /// MuJoCo and the analytic model in lockstep; rows of both.
+    Both,
+}
+
 /// A validated request for a set of runs.
 #[derive(Clone, Debug)]
 pub struct Request {
     /// The robot.
     pub description: Description,
+    /// The simulators.
+    pub engines: Engines,
     /// The laws to run.
     pub controllers: Vec<ControllerKind>,
     /// The stiffness sets to run each law at.
@@ -40,7 +57,11 @@ pub struct Request {
     pub duration: f64,
     /// Rates and integration.
     pub timing: Timing,
-    /// Where to write the time series of each run as CSV (one run only).
+    /// Unmodelled effects.
+    pub effects: Vec<Effect>,
+    /// Seed of the measurement noise.
+    pub seed: u64,
+    /// Where to write the time series of each run as CSV (one controller only).
     pub csv: Option<PathBuf>,
 }
 
@@ -54,6 +75,13 @@ pub enum CampaignError {
     /// An output could not be written.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// MuJoCo could not be set up.
+    #[cfg(feature = "mujoco")]
+    #[error(transparent)]
+    Mujoco(#[from] crate::engine::mujoco::MujocoError),
+    /// Options that do not go together.
+    #[error("{0}")]
+    Options(String),
 }
 
 /// One run of a campaign: which law at which stiffness.
@@ -64,6 +92,34 @@ struct RunSpec {
 }
 
 impl Request {
+    /// Checks that the options go together.
+    pub fn check(&self) -> Result<(), CampaignError> {
+        let options = |m: String| Err(CampaignError::Options(m));
+        if self.engines != Engines::Analytic {
+            if !cfg!(feature = "mujoco") {
+                return options("this flexjoint was built without MuJoCo (--no-default-features): use --engine analytic".into());
+            }
+            if self.timing.mode == Mode::Continuous {
+                return options(
+                    "--engine mujoco and both step MuJoCo at the control rate: use --mode sampled"
+                        .into(),
+                );
+            }
+        } else if let Some(e) = self.effects.iter().find(|e| e.acts_on_model()) {
+            return options(format!(
+                "effect '{}' changes the MuJoCo model: use --engine mujoco or both",
+                e.name()
+            ));
+        }
+        if self.timing.mode == Mode::Continuous && !self.effects.is_empty() {
+            return options(format!(
+                "effect '{}' acts in the sampled loop: use --mode sampled",
+                self.effects[0].name()
+            ));
+        }
+        Ok(())
+    }
+
     fn specs(&self) -> Vec<RunSpec> {
         self.stiffness_sets
             .iter()
@@ -76,7 +132,7 @@ impl Request {
             .collect()
     }
 
-    /// Builds the scenario of one run with `N` joints.
+    /// The scenario of one run with `N` joints.
     fn scenario<const N: usize>(&self, spec: &RunSpec) -> Result<Scenario<N>, ModelError> {
         let plant = self
             .description
@@ -96,18 +152,75 @@ impl Request {
             duration: self.duration,
             timing: self.timing,
             limits: Limits::default(),
+            effects: self.effects.clone(),
+            seed: self.seed,
         })
     }
 
-    fn row(&self, spec: &RunSpec, outcome: Outcome) -> Row {
-        Row::new(
-            spec.controller,
-            &spec.stiffness,
-            self.plane,
-            &self.timing,
-            self.duration,
-            outcome,
-        )
+    /// The engine names whose streams are written (CSV) for this request.
+    fn streams(&self, controller: ControllerKind) -> Vec<&'static str> {
+        match self.engines {
+            Engines::Analytic if controller.is_rigid() => vec!["rigid"],
+            Engines::Analytic => vec!["analytic"],
+            Engines::Mujoco => vec!["mujoco"],
+            Engines::Both => vec!["analytic", "mujoco"],
+        }
+    }
+
+    /// Runs one spec, feeding `recorder`, and returns its rows.
+    fn run_one<const N: usize>(
+        &self,
+        spec: &RunSpec,
+        recorder: &mut dyn Recorder<N>,
+    ) -> Result<Vec<Row>, CampaignError> {
+        let scenario = self.scenario::<N>(spec)?;
+        let row = |outcome: Outcome| {
+            Row::new(
+                spec.controller,
+                &spec.stiffness,
+                self.plane,
+                &self.timing,
+                self.duration,
+                outcome,
+            )
+        };
+        match self.engines {
+            Engines::Analytic => Ok(vec![row(run(&scenario, recorder)?)]),
+            #[cfg(feature = "mujoco")]
+            Engines::Mujoco | Engines::Both => {
+                use crate::engine::mujoco::{MujocoEngine, Setup};
+                use crate::robot::mjcf::{self, Variant};
+                let variant = if self.effects.contains(&Effect::Coupling) {
+                    Variant::Complete
+                } else {
+                    Variant::Spong
+                };
+                let path = mjcf::path(&self.description, variant);
+                let joints = self.description.joint_names();
+                let setup = Setup {
+                    path: &path,
+                    joints: &joints,
+                    plane: self.plane,
+                    stiffness: &spec.stiffness.stiffness,
+                    dt: self.timing.dt(),
+                    effects: &self.effects,
+                };
+                let mut mujoco = MujocoEngine::<N>::new(&setup, &scenario.start)?;
+                let mut analytic = scenario.spong_engine();
+                let (a, m, differences) =
+                    super::run_lockstep(&scenario, &mut analytic, &mut mujoco, recorder)?;
+                let m = row(m).with_differences(differences);
+                Ok(if self.engines == Engines::Both {
+                    vec![row(a), m]
+                } else {
+                    vec![m]
+                })
+            }
+            #[cfg(not(feature = "mujoco"))]
+            Engines::Mujoco | Engines::Both => {
+                unreachable!("Request::check rejects MuJoCo without the feature")
+            }
+        }
     }
 }
 
@@ -119,59 +232,76 @@ impl ForDof for Execute<'_> {
     fn call<const N: usize>(self) -> Self::Output {
         let request = self.0;
         let specs = request.specs();
-        let scenarios = specs
-            .iter()
-            .map(|s| request.scenario::<N>(s))
-            .collect::<Result<Vec<_>, _>>()?;
-        if let Some(path) = &request.csv {
-            // One file per run; the request was validated to hold a single controller.
-            let paths = csv_paths(path, &specs);
-            return specs
+        let rows: Vec<Vec<Row>> = match &request.csv {
+            // One file per written stream; the request was validated to hold one controller.
+            Some(path) => specs
                 .iter()
-                .zip(&scenarios)
-                .zip(paths)
-                .map(|((spec, scenario), path)| {
-                    let mut csv = CsvRecorder::create(&path)?;
-                    let outcome = run(scenario, &mut csv)?;
-                    csv.finish()?;
-                    Ok(request.row(spec, outcome))
+                .map(|spec| {
+                    let streams = request.streams(spec.controller);
+                    let mut files = streams
+                        .iter()
+                        .map(|&engine| {
+                            let file = csv_path(
+                                path,
+                                specs.len() > 1,
+                                &spec.stiffness,
+                                streams.len() > 1,
+                                engine,
+                            );
+                            CsvRecorder::create(&file, engine)
+                        })
+                        .collect::<Result<Vec<_>, _>>()?;
+                    let mut tee = Tee(files
+                        .iter_mut()
+                        .map(|f| f as &mut dyn Recorder<N>)
+                        .collect());
+                    let rows = request.run_one::<N>(spec, &mut tee)?;
+                    drop(tee);
+                    files.into_iter().try_for_each(CsvRecorder::finish)?;
+                    Ok(rows)
                 })
-                .collect();
-        }
-        specs
-            .par_iter()
-            .zip(&scenarios)
-            .map(|(spec, scenario)| Ok(request.row(spec, run(scenario, &mut ())?)))
-            .collect()
+                .collect::<Result<_, CampaignError>>()?,
+            None => specs
+                .par_iter()
+                .map(|spec| request.run_one::<N>(spec, &mut ()))
+                .collect::<Result<_, _>>()?,
+        };
+        Ok(rows.into_iter().flatten().collect())
     }
 }
 
-/// The CSV file of each run: `path` itself for one run, else `path` with the stiffness
-/// set's name before the extension.
-fn csv_paths(path: &std::path::Path, specs: &[RunSpec]) -> Vec<PathBuf> {
-    if specs.len() == 1 {
-        return vec![path.to_path_buf()];
+/// The CSV file of one stream: `path` itself if it is the only one, else `path` with the
+/// stiffness set's name (several sets) and the engine's (two engines) before the extension.
+fn csv_path(
+    path: &Path,
+    several_sets: bool,
+    set: &StiffnessSet,
+    several_streams: bool,
+    engine: &str,
+) -> PathBuf {
+    let mut labels = Vec::new();
+    if several_sets {
+        labels.push(set.name.replace(',', "_"));
     }
-    specs
-        .iter()
-        .map(|s| {
-            let stem = path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            let extension = path
-                .extension()
-                .map(|e| format!(".{}", e.to_string_lossy()))
-                .unwrap_or_default();
-            path.with_file_name(format!(
-                "{stem}-{}{extension}",
-                s.stiffness.name.replace(',', "_")
-            ))
-        })
-        .collect()
+    if several_streams {
+        labels.push(engine.to_string());
+    }
+    if labels.is_empty() {
+        return path.to_path_buf();
+    }
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let extension = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    path.with_file_name(format!("{stem}-{}{extension}", labels.join("-")))
 }
 
 /// Runs every (stiffness set, controller) pair of the request.
 pub fn execute(request: &Request) -> Result<Vec<Row>, CampaignError> {
+    request.check()?;
     dispatch(request.description.dof(), Execute(request))
 }

@@ -5,17 +5,20 @@
 pub mod campaign;
 pub mod metrics;
 pub mod record;
+pub mod runner;
 
 use nalgebra::SVector;
 use serde::Serialize;
 
-use crate::control::{ControllerKind, Gains, Output};
-use crate::engine::continuous::{self, Ending, Integrator};
+use crate::control::{ControllerKind, Gains};
+use crate::effects::Effect;
+use crate::engine::continuous::Integrator;
 use crate::engine::{Engine, Rk4Engine};
 use crate::reference::Reference;
-use crate::robot::{FlexibleJointRobot, Plant, State};
+use crate::robot::{FlexibleJointRobot, State};
 pub use metrics::{Metrics, MetricsRecorder};
-pub use record::{RecordError, Recorder, Sample};
+pub use record::{Difference, RecordError, Recorder, Sample};
+pub use runner::{Differences, run_continuous, run_lockstep, run_sampled};
 
 /// How the controller meets the plant.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
@@ -75,10 +78,12 @@ impl Timing {
 pub struct Limits {
     /// |q1|, |q2| bound, rad. Default 1e4 (about 1600 turns).
     pub angle: f64,
-    /// |q̇1|, |q̇2| bound, rad/s. Default 1e6: the transients of (24) from large errors
-    /// at K = diag(400, 450) reach 1e4.
+    /// |q̇1|, |q̇2| bound, rad/s. Default 1e5: the transients of (24) from errors of
+    /// 1 rad at K = diag(400, 450) reach 1.2e4 and still converge.
     pub velocity: f64,
-    /// |u| bound, N·m. Default 1e8.
+    /// |u| bound, N·m. Default 1e6: from errors of 1 rad at K = diag(400, 450), (24)
+    /// peaks at 1.4e5 and (25) at thousands, and both converge; (25) under a too slow
+    /// zero-order hold passes 1e7.
     pub torque: f64,
 }
 
@@ -86,8 +91,8 @@ impl Default for Limits {
     fn default() -> Limits {
         Limits {
             angle: 1e4,
-            velocity: 1e6,
-            torque: 1e8,
+            velocity: 1e5,
+            torque: 1e6,
         }
     }
 }
@@ -150,6 +155,11 @@ pub struct Scenario<const N: usize> {
     pub timing: Timing,
     /// Divergence bounds.
     pub limits: Limits,
+    /// Unmodelled effects (on the MuJoCo side of a lockstep run; loop effects act on a
+    /// single engine's stream too).
+    pub effects: Vec<Effect>,
+    /// Seed of the measurement noise.
+    pub seed: u64,
 }
 
 impl<const N: usize> Scenario<N> {
@@ -168,22 +178,22 @@ impl<const N: usize> Scenario<N> {
     /// The engine that runs this scenario in sampled mode on the analytic side: the
     /// Spong model, or the rigid model for the rigid baseline.
     pub fn analytic_engine(&self) -> Box<dyn Engine<N>> {
-        let dt = self.timing.dt();
         if self.controller.is_rigid() {
+            let start = rigid_start(&self.start);
             Box::new(Rk4Engine::new(
                 "rigid",
                 self.plant.rigid(),
-                rigid_start(&self.start),
-                dt,
+                start,
+                self.timing.dt(),
             ))
         } else {
-            Box::new(Rk4Engine::new(
-                "analytic",
-                self.plant.clone(),
-                self.start,
-                dt,
-            ))
+            Box::new(self.spong_engine())
         }
+    }
+
+    /// The Spong model in sampled mode, whatever the law (the analytic twin of MuJoCo).
+    pub fn spong_engine(&self) -> Rk4Engine<N, FlexibleJointRobot<N>> {
+        Rk4Engine::new("analytic", self.plant.clone(), self.start, self.timing.dt())
     }
 }
 
@@ -218,169 +228,6 @@ pub fn run<const N: usize>(
         Mode::Sampled => run_sampled(scenario, scenario.analytic_engine().as_mut(), recorder),
         Mode::Continuous => run_continuous(scenario, recorder),
     }
-}
-
-/// Sampled-data run: at each control tick read the state, compute and hold the torque,
-/// integrate the controller state by forward Euler over the period and step the engine.
-pub fn run_sampled<const N: usize>(
-    scenario: &Scenario<N>,
-    engine: &mut dyn Engine<N>,
-    recorder: &mut dyn Recorder<N>,
-) -> Result<Outcome, RecordError> {
-    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
-    let mut metrics = MetricsRecorder::<N>::default();
-    let period = scenario.timing.period();
-    let mut z = vec![0.0; controller.state_len()];
-    controller.initial_state(&mut z);
-    let mut z_dot = vec![0.0; z.len()];
-    let steps = scenario.steps();
-    let mut divergence = None;
-    for k in 0..=steps {
-        let t = k as f64 * period;
-        let x = engine.state();
-        if let Some((signal, value)) = scenario.limits.check_state(&x) {
-            divergence = Some(Divergence {
-                time: t,
-                signal,
-                value,
-            });
-            break;
-        }
-        let reference = scenario.reference.jet(t);
-        let output = controller.control(&reference, &x, &z, &mut z_dot);
-        let sample = Sample {
-            engine: engine.name(),
-            t,
-            state: &x,
-            measured: &x,
-            reference: &reference,
-            output: &output,
-            controller_state: &z,
-            lyapunov_integral: None,
-        };
-        metrics.record(&sample)?;
-        recorder.record(&sample)?;
-        if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
-            divergence = Some(Divergence {
-                time: t,
-                signal,
-                value,
-            });
-            break;
-        }
-        if k == steps {
-            break;
-        }
-        z.iter_mut()
-            .zip(&z_dot)
-            .for_each(|(z, dz)| *z += period * dz);
-        for _ in 0..scenario.timing.substeps() {
-            if let Err(e) = engine.step(&output.u) {
-                divergence = Some(Divergence {
-                    time: engine.time(),
-                    signal: e.to_string(),
-                    value: f64::NAN,
-                });
-                break;
-            }
-        }
-        if divergence.is_some() {
-            break;
-        }
-    }
-    Ok(Outcome {
-        engine: engine.name(),
-        metrics: metrics.metrics(),
-        divergence,
-    })
-}
-
-/// Continuous-time run: the controller inside the ODE, samples on the control grid.
-pub fn run_continuous<const N: usize>(
-    scenario: &Scenario<N>,
-    recorder: &mut dyn Recorder<N>,
-) -> Result<Outcome, RecordError> {
-    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
-    let rigid = scenario.plant.rigid();
-    let (plant, start, engine): (&dyn Plant<N>, State<N>, &'static str) =
-        if scenario.controller.is_rigid() {
-            (&rigid, rigid_start(&scenario.start), "rigid")
-        } else {
-            (&scenario.plant, scenario.start, "analytic")
-        };
-    let mut z0 = vec![0.0; controller.state_len()];
-    controller.initial_state(&mut z0);
-    let mut z_dot = z0.clone();
-    let mut metrics = MetricsRecorder::<N>::default();
-    let mut divergence = None;
-    let mut failure: Option<RecordError> = None;
-    let nz = z0.len();
-    let mut on_sample = |t: f64, y: &[f64]| -> bool {
-        let x = State::<N>::read_from(y);
-        if let Some((signal, value)) = scenario.limits.check_state(&x) {
-            divergence = Some(Divergence {
-                time: t,
-                signal,
-                value,
-            });
-            return false;
-        }
-        let z = &y[4 * N..4 * N + nz];
-        let reference = scenario.reference.jet(t);
-        let output: Output<N> = controller.control(&reference, &x, z, &mut z_dot);
-        let sample = Sample {
-            engine,
-            t,
-            state: &x,
-            measured: &x,
-            reference: &reference,
-            output: &output,
-            controller_state: z,
-            lyapunov_integral: Some(y[4 * N + nz]),
-        };
-        if let Err(e) = metrics
-            .record(&sample)
-            .and_then(|()| recorder.record(&sample))
-        {
-            failure = Some(e);
-            return false;
-        }
-        if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
-            divergence = Some(Divergence {
-                time: t,
-                signal,
-                value,
-            });
-            return false;
-        }
-        true
-    };
-    let ending = continuous::integrate(
-        plant,
-        controller.as_ref(),
-        &scenario.reference,
-        &start,
-        &z0,
-        scenario.timing.period(),
-        scenario.steps(),
-        &scenario.timing.integrator,
-        &mut on_sample,
-    );
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    if let Ending::Failed { time, message } = ending {
-        divergence.get_or_insert(Divergence {
-            time,
-            signal: message,
-            value: f64::NAN,
-        });
-    }
-    Ok(Outcome {
-        engine,
-        metrics: metrics.metrics(),
-        divergence,
-    })
 }
 
 /// A computation generic over the number of joints, run for a robot whose number of

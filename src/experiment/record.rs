@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+use nalgebra::SVector;
+
 use crate::control::Output;
 use crate::reference::Jet;
 use crate::robot::State;
@@ -22,6 +24,8 @@ pub struct Sample<'a, const N: usize> {
     pub reference: &'a Jet<N>,
     /// The controller's torque and signals.
     pub output: &'a Output<N>,
+    /// The torque that reached the plant (after saturation and delay), N·m.
+    pub applied: &'a SVector<f64, N>,
     /// The controller's internal state.
     pub controller_state: &'a [f64],
     /// ∫ V̇_formula dt from 0 to t (continuous mode only).
@@ -30,9 +34,22 @@ pub struct Sample<'a, const N: usize> {
 
 impl<const N: usize> Sample<'_, N> {
     /// True tracking error q̃1 = q1 − q1d, rad.
-    pub fn tracking_error(&self) -> nalgebra::SVector<f64, N> {
+    pub fn tracking_error(&self) -> SVector<f64, N> {
         self.state.q1 - self.reference.position()
     }
+}
+
+/// Engine b minus engine a (MuJoCo − analytic) at one tick of a lockstep run.
+#[derive(Clone, Copy, Debug)]
+pub struct Difference<const N: usize> {
+    /// Simulation time, s.
+    pub t: f64,
+    /// State difference.
+    pub state: State<N>,
+    /// Difference of the commanded torques, N·m.
+    pub torque: SVector<f64, N>,
+    /// Difference of the tracking errors q̃1, rad.
+    pub tracking: SVector<f64, N>,
 }
 
 /// Why a recorder could not take a sample.
@@ -61,6 +78,11 @@ pub enum RecordError {
 pub trait Recorder<const N: usize> {
     /// Takes one sample; samples of one engine arrive in time order.
     fn record(&mut self, sample: &Sample<N>) -> Result<(), RecordError>;
+
+    /// Takes the engine difference of one tick of a lockstep run.
+    fn record_difference(&mut self, _difference: &Difference<N>) -> Result<(), RecordError> {
+        Ok(())
+    }
 }
 
 /// The recorder that keeps nothing.
@@ -71,8 +93,16 @@ impl<const N: usize> Recorder<N> for () {
 }
 
 /// Several recorders fed the same stream.
-impl<const N: usize> Recorder<N> for [&mut dyn Recorder<N>] {
+pub struct Tee<'a, const N: usize>(pub Vec<&'a mut dyn Recorder<N>>);
+
+impl<const N: usize> Recorder<N> for Tee<'_, N> {
     fn record(&mut self, sample: &Sample<N>) -> Result<(), RecordError> {
-        self.iter_mut().try_for_each(|r| r.record(sample))
+        self.0.iter_mut().try_for_each(|r| r.record(sample))
+    }
+
+    fn record_difference(&mut self, difference: &Difference<N>) -> Result<(), RecordError> {
+        self.0
+            .iter_mut()
+            .try_for_each(|r| r.record_difference(difference))
     }
 }

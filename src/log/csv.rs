@@ -7,23 +7,26 @@ use std::path::{Path, PathBuf};
 
 use crate::experiment::{RecordError, Recorder, Sample};
 
-/// Writes samples to a CSV file as they arrive.
+/// Writes the samples of one engine to a CSV file as they arrive.
 #[derive(Debug)]
 pub struct CsvRecorder {
     path: PathBuf,
+    engine: &'static str,
     writer: BufWriter<File>,
     header_written: bool,
 }
 
 impl CsvRecorder {
-    /// Creates (truncates) the file; fails with the path named if it cannot be written.
-    pub fn create(path: &Path) -> Result<CsvRecorder, RecordError> {
+    /// Creates (truncates) the file for the samples of `engine`; fails with the path
+    /// named if it cannot be written.
+    pub fn create(path: &Path, engine: &'static str) -> Result<CsvRecorder, RecordError> {
         let file = File::create(path).map_err(|cause| RecordError::Write {
             path: path.into(),
             cause,
         })?;
         Ok(CsvRecorder {
             path: path.into(),
+            engine,
             writer: BufWriter::new(file),
             header_written: false,
         })
@@ -67,6 +70,9 @@ impl CsvRecorder {
 
 impl<const N: usize> Recorder<N> for CsvRecorder {
     fn record(&mut self, sample: &Sample<N>) -> Result<(), RecordError> {
+        if sample.engine != self.engine {
+            return Ok(());
+        }
         self.write_row(sample).map_err(|cause| RecordError::Write {
             path: self.path.clone(),
             cause,

@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use crate::control::ControllerKind;
-use crate::experiment::{Metrics, Outcome, Timing};
+use crate::experiment::{Differences, Metrics, Outcome, Timing};
 use crate::robot::Plane;
 use crate::robot::description::StiffnessSet;
 
@@ -38,12 +38,21 @@ pub struct Row {
     pub rms_torque: f64,
     /// Σ|Δu| over the control grid and the joints, N·m.
     pub torque_variation: f64,
-    /// "converged" (reached the end) or "diverged".
+    /// "completed" (reached the end within the bounds) or "diverged".
     pub status: &'static str,
     /// Time of divergence, s, or null.
     pub diverged_at: Option<f64>,
     /// The signal that left its bounds, or null.
     pub diverged_signal: Option<String>,
+    /// max over the run of |x_mujoco − x_analytic|∞ (MuJoCo rows of lockstep runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_state_difference: Option<f64>,
+    /// max over the run of |u_mujoco − u_analytic|∞, N·m (MuJoCo rows of lockstep runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_torque_difference: Option<f64>,
+    /// max over the run of |q̃1_mujoco − q̃1_analytic|∞, rad (MuJoCo rows of lockstep runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_tracking_difference: Option<f64>,
     /// All measures.
     pub metrics: Metrics,
 }
@@ -77,11 +86,24 @@ impl Row {
             status: if outcome.divergence.is_some() {
                 "diverged"
             } else {
-                "converged"
+                "completed"
             },
             diverged_at: outcome.divergence.as_ref().map(|d| d.time),
             diverged_signal: outcome.divergence.map(|d| d.signal),
+            max_state_difference: None,
+            max_torque_difference: None,
+            max_tracking_difference: None,
             metrics: m,
+        }
+    }
+
+    /// The row with the engine differences of a lockstep run.
+    pub fn with_differences(self, d: Differences) -> Row {
+        Row {
+            max_state_difference: Some(d.max_state_difference),
+            max_torque_difference: Some(d.max_torque_difference),
+            max_tracking_difference: Some(d.max_tracking_difference),
+            ..self
         }
     }
 
@@ -104,13 +126,14 @@ pub fn table(rows: &[Row]) -> String {
         "peak |u|",
         "rms |u|",
         "Σ|Δu|",
+        "max |Δx|",
         "status",
     ];
     let mut lines: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
     for r in rows {
         let status = match (&r.diverged_at, &r.diverged_signal) {
             (Some(t), Some(signal)) => format!("diverged at {t:.4} s ({signal})"),
-            _ => "converged".to_string(),
+            _ => "completed".to_string(),
         };
         lines.push(vec![
             r.engine.to_string(),
@@ -123,6 +146,8 @@ pub fn table(rows: &[Row]) -> String {
             format!("{:.4}", r.peak_torque),
             format!("{:.4}", r.rms_torque),
             format!("{:.4}", r.torque_variation),
+            r.max_state_difference
+                .map_or(String::new(), |d| format!("{d:.3e}")),
             status,
         ]);
     }

@@ -256,6 +256,18 @@ struct JointData {
     name: String,
     rotor_inertia: f64,
     stiffness: f64,
+    #[serde(default = "default_rotor_mass")]
+    rotor_mass: f64,
+    #[serde(default = "default_gear_ratio")]
+    gear_ratio: f64,
+}
+
+fn default_rotor_mass() -> f64 {
+    0.1
+}
+
+fn default_gear_ratio() -> f64 {
+    1.0
 }
 
 /// A loaded and validated robot description: the links of a serial chain, their
@@ -282,6 +294,13 @@ pub struct Description {
     pub rotor_inertia: Vec<f64>,
     /// Nominal K_i, N·m/rad (the value written into the MJCF).
     pub stiffness: Vec<f64>,
+    /// Rotor masses, kg: no part of the Spong model; the complete MuJoCo model carries
+    /// rotor i on link i − 1 with this mass. Default 0.1.
+    pub rotor_mass: Vec<f64>,
+    /// Gear ratios r (motor angle = r q2): no part of the Spong model, where only the
+    /// reflected J = r² J_motor appears; they set the size of the rotor coupling in the
+    /// complete MuJoCo model. Default 1 (direct drive, the largest coupling).
+    pub gear_ratio: Vec<f64>,
     /// Named stiffness sets; campaigns without an explicit stiffness run each.
     pub stiffness_sets: Vec<StiffnessSet>,
     /// Gains given in the model file.
@@ -333,6 +352,8 @@ impl Description {
         }
         let mut rotor_inertia = Vec::new();
         let mut stiffness = Vec::new();
+        let mut rotor_mass = Vec::new();
+        let mut gear_ratio = Vec::new();
         for link in &tree.links {
             let data = file
                 .joints
@@ -345,6 +366,8 @@ impl Description {
             let owner = format!("joint '{}'", data.name);
             rotor_inertia.push(positive(&owner, "rotor inertia", data.rotor_inertia)?);
             stiffness.push(positive(&owner, "stiffness", data.stiffness)?);
+            rotor_mass.push(positive(&owner, "rotor mass", data.rotor_mass)?);
+            gear_ratio.push(positive(&owner, "gear ratio", data.gear_ratio)?);
         }
         let dof = tree.links.len();
         for set in &file.stiffness_sets {
@@ -365,6 +388,8 @@ impl Description {
             visuals: tree.visuals,
             rotor_inertia,
             stiffness,
+            rotor_mass,
+            gear_ratio,
             stiffness_sets: file.stiffness_sets,
             gains: file.gains,
         })

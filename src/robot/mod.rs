@@ -11,6 +11,7 @@
 
 pub mod chain;
 pub mod description;
+pub mod mjcf;
 
 use nalgebra::SVector;
 use num_dual::Dual2_64;

@@ -78,12 +78,27 @@ pub fn continuous<const N: usize>(
             },
         },
         limits: Limits::default(),
+        effects: Vec::new(),
+        seed: 1,
     }
+}
+
+/// arm.md's scenario for a law on a robot, sampled at 1 kHz with RK4 at 1 ms.
+pub fn sampled<const N: usize>(
+    robot: &FlexibleJointRobot<N>,
+    gains: &Gains<N>,
+    controller: ControllerKind,
+    duration: f64,
+) -> Scenario<N> {
+    let mut scenario = continuous(robot, gains, controller, duration, 1000.0);
+    scenario.timing.mode = Mode::Sampled;
+    scenario
 }
 
 /// A sample kept by value.
 #[derive(Clone, Debug)]
 pub struct Kept<const N: usize> {
+    pub engine: &'static str,
     pub t: f64,
     pub state: State<N>,
     pub reference: Jet<N>,
@@ -99,6 +114,7 @@ pub struct Keep<const N: usize>(pub Vec<Kept<N>>);
 impl<const N: usize> Recorder<N> for Keep<N> {
     fn record(&mut self, s: &Sample<N>) -> Result<(), RecordError> {
         self.0.push(Kept {
+            engine: s.engine,
             t: s.t,
             state: *s.state,
             reference: *s.reference,

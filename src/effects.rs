@@ -1,0 +1,270 @@
+//! Unmodelled effects: what a real robot (or MuJoCo) has and the analytic Spong model
+//! and the controllers do not know. In a lockstep run they act on the MuJoCo side only.
+//!
+//! Two kinds:
+//! - model effects change the MuJoCo model (damping, friction, the complete-model rotor
+//!   coupling, stiffness and rotor-inertia mismatch, a payload);
+//! - loop effects sit between a plant and its controller (torque saturation, measurement
+//!   noise, control delay) and can act on any engine's stream.
+//!
+//! On the command line: `--effect NAME[=VALUE]`, repeatable; each has a documented
+//! default strength, the one the robustness campaign uses.
+
+use std::collections::VecDeque;
+
+use nalgebra::SVector;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+
+use crate::robot::State;
+
+/// One unmodelled effect and its strength.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "effect", content = "value", rename_all = "kebab-case")]
+pub enum Effect {
+    /// Viscous damping b on every link and rotor joint, N·m·s/rad (link side). Default 0.01.
+    Damping(f64),
+    /// Coulomb friction (MuJoCo frictionloss) on every link and rotor joint, N·m (link
+    /// side). Default 0.005.
+    Friction(f64),
+    /// The complete model: rotor i carried by link i − 1 with its mass and inertial
+    /// coupling (Nicosia & Tomei), instead of the Spong model.
+    Coupling,
+    /// Joint stiffness of the plant = factor × K, the controller keeping K. Default 0.9.
+    Stiffness(f64),
+    /// Rotor inertia of the plant = factor × J. Default 1.2.
+    RotorInertia(f64),
+    /// A point mass on the last link at twice its centre-of-mass offset (the far end of
+    /// a uniform rod), kg. Default 0.1.
+    Payload(f64),
+    /// |u_i| clipped to this bound before it reaches the plant, N·m. Default 0.2 (below
+    /// the peaks of every law at arm.md's start).
+    Saturation(f64),
+    /// Seeded Gaussian noise on the state the controller sees: σ on angles (rad) and
+    /// √2 σ × rate on velocities, as if differenced from the angles at the control rate.
+    /// Default 1e-4.
+    Noise(f64),
+    /// The torque reaches the plant this many control periods late (zero before the
+    /// first one arrives). Default 1.
+    Delay(usize),
+}
+
+/// Why an effect could not be parsed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
+pub enum EffectError {
+    /// Not one of the names.
+    #[error("unknown effect '{name}' (expected one of {known})")]
+    Unknown {
+        /// The name given.
+        name: String,
+        /// The names that exist.
+        known: String,
+    },
+    /// A value that is not a number of the right kind, or out of range.
+    #[error("effect '{name}': {reason}, got '{value}'")]
+    Value {
+        /// The effect.
+        name: &'static str,
+        /// What the value must be.
+        reason: &'static str,
+        /// The value given.
+        value: String,
+    },
+}
+
+impl Effect {
+    /// The names, in documentation order.
+    pub const NAMES: [&'static str; 9] = [
+        "damping",
+        "friction",
+        "coupling",
+        "stiffness",
+        "rotor-inertia",
+        "payload",
+        "saturation",
+        "noise",
+        "delay",
+    ];
+
+    /// Every effect at its default strength.
+    pub fn defaults() -> Vec<Effect> {
+        Effect::NAMES
+            .iter()
+            .map(|n| Effect::parse(n).expect("the names parse"))
+            .collect()
+    }
+
+    /// Parses `NAME` or `NAME=VALUE`.
+    pub fn parse(spec: &str) -> Result<Effect, EffectError> {
+        let (name, value) = match spec.split_once('=') {
+            Some((n, v)) => (n.trim(), Some(v.trim())),
+            None => (spec.trim(), None),
+        };
+        let number = |name: &'static str,
+                      default: f64,
+                      reason: &'static str,
+                      ok: fn(f64) -> bool| match value {
+            None => Ok(default),
+            Some(v) => match v.parse::<f64>() {
+                Ok(x) if ok(x) => Ok(x),
+                _ => Err(EffectError::Value {
+                    name,
+                    reason,
+                    value: v.to_string(),
+                }),
+            },
+        };
+        let non_negative = |x: f64| x >= 0.0 && x.is_finite();
+        let positive = |x: f64| x > 0.0 && x.is_finite();
+        Ok(match name {
+            "damping" => Effect::Damping(number(
+                "damping",
+                0.01,
+                "expected N·m·s/rad ≥ 0",
+                non_negative,
+            )?),
+            "friction" => {
+                Effect::Friction(number("friction", 0.005, "expected N·m ≥ 0", non_negative)?)
+            }
+            "coupling" => match value {
+                None => Effect::Coupling,
+                Some(v) => {
+                    return Err(EffectError::Value {
+                        name: "coupling",
+                        reason: "takes no value",
+                        value: v.into(),
+                    });
+                }
+            },
+            "stiffness" => {
+                Effect::Stiffness(number("stiffness", 0.9, "expected a factor > 0", positive)?)
+            }
+            "rotor-inertia" => Effect::RotorInertia(number(
+                "rotor-inertia",
+                1.2,
+                "expected a factor > 0",
+                positive,
+            )?),
+            "payload" => Effect::Payload(number("payload", 0.1, "expected kg ≥ 0", non_negative)?),
+            "saturation" => {
+                Effect::Saturation(number("saturation", 0.2, "expected N·m > 0", positive)?)
+            }
+            "noise" => Effect::Noise(number("noise", 1e-4, "expected rad ≥ 0", non_negative)?),
+            "delay" => match value {
+                None => Effect::Delay(1),
+                Some(v) => Effect::Delay(v.parse().map_err(|_| EffectError::Value {
+                    name: "delay",
+                    reason: "expected a whole number of control periods",
+                    value: v.into(),
+                })?),
+            },
+            other => {
+                return Err(EffectError::Unknown {
+                    name: other.into(),
+                    known: Effect::NAMES.join(", "),
+                });
+            }
+        })
+    }
+
+    /// Its name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Effect::Damping(_) => "damping",
+            Effect::Friction(_) => "friction",
+            Effect::Coupling => "coupling",
+            Effect::Stiffness(_) => "stiffness",
+            Effect::RotorInertia(_) => "rotor-inertia",
+            Effect::Payload(_) => "payload",
+            Effect::Saturation(_) => "saturation",
+            Effect::Noise(_) => "noise",
+            Effect::Delay(_) => "delay",
+        }
+    }
+
+    /// `NAME=VALUE`, as on the command line.
+    pub fn label(&self) -> String {
+        match self {
+            Effect::Coupling => "coupling".into(),
+            Effect::Delay(k) => format!("delay={k}"),
+            Effect::Damping(v)
+            | Effect::Friction(v)
+            | Effect::Stiffness(v)
+            | Effect::RotorInertia(v)
+            | Effect::Payload(v)
+            | Effect::Saturation(v)
+            | Effect::Noise(v) => format!("{}={v}", self.name()),
+        }
+    }
+
+    /// Whether it changes the MuJoCo model (as opposed to acting in the loop).
+    pub fn acts_on_model(&self) -> bool {
+        !matches!(
+            self,
+            Effect::Saturation(_) | Effect::Noise(_) | Effect::Delay(_)
+        )
+    }
+}
+
+/// The loop effects of one stream: what stands between a plant and its controller.
+#[derive(Clone, Debug)]
+pub struct Loop<const N: usize> {
+    saturation: Option<f64>,
+    noise: Option<(Normal<f64>, Normal<f64>, ChaCha8Rng)>,
+    delay: VecDeque<SVector<f64, N>>,
+}
+
+impl<const N: usize> Loop<N> {
+    /// The loop effects among `effects` at control rate `rate` (Hz), noise seeded by `seed`.
+    pub fn new(effects: &[Effect], rate: f64, seed: u64) -> Loop<N> {
+        let mut lp = Loop {
+            saturation: None,
+            noise: None,
+            delay: VecDeque::new(),
+        };
+        for effect in effects {
+            match *effect {
+                Effect::Saturation(bound) => lp.saturation = Some(bound),
+                Effect::Noise(sigma) if sigma > 0.0 => {
+                    let angle = Normal::new(0.0, sigma).expect("σ > 0");
+                    let velocity =
+                        Normal::new(0.0, std::f64::consts::SQRT_2 * sigma * rate).expect("σ > 0");
+                    lp.noise = Some((angle, velocity, ChaCha8Rng::seed_from_u64(seed)));
+                }
+                Effect::Delay(k) => lp.delay = std::iter::repeat_n(SVector::zeros(), k).collect(),
+                _ => {}
+            }
+        }
+        lp
+    }
+
+    /// The state the controller sees.
+    pub fn measure(&mut self, x: &State<N>) -> State<N> {
+        let Some((angle, velocity, rng)) = &mut self.noise else {
+            return *x;
+        };
+        let mut noisy = |v: &SVector<f64, N>, d: &Normal<f64>| v.map(|v| v + d.sample(rng));
+        State {
+            q1: noisy(&x.q1, angle),
+            dq1: noisy(&x.dq1, velocity),
+            q2: noisy(&x.q2, angle),
+            dq2: noisy(&x.dq2, velocity),
+        }
+    }
+
+    /// The torque that reaches the plant when the controller commands `u`.
+    pub fn actuate(&mut self, u: &SVector<f64, N>) -> SVector<f64, N> {
+        let u = match self.saturation {
+            Some(bound) => u.map(|v| v.clamp(-bound, bound)),
+            None => *u,
+        };
+        if self.delay.is_empty() {
+            return u;
+        }
+        self.delay.push_back(u);
+        self.delay.pop_front().expect("the queue holds the delay")
+    }
+}

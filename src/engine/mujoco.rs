@@ -1,0 +1,433 @@
+//! The MuJoCo engine: the generated MJCF of the same arm (see [`crate::robot::mjcf`]) in
+//! MuJoCo 3.17.0 through mujoco-rs, stepped by `mj_step` with the torque held, reporting
+//! the Spong coordinates. MuJoCo's names and indices stay inside this module.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use mujoco_rs::prelude::{MjData, MjModel, MjModelError, MjtIntegrator, MjtWarning};
+use nalgebra::{DMatrix, DVector, Matrix3, SVector, UnitQuaternion, Vector3};
+
+use super::{Engine, EngineError};
+use crate::effects::Effect;
+use crate::robot::mjcf::Names;
+use crate::robot::{Plane, State};
+
+/// The MuJoCo version mujoco-rs binds, and the one `make mujoco` installs.
+pub const MUJOCO_VERSION: &str = "3.17.0";
+
+/// What can go wrong setting up MuJoCo.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MujocoError {
+    /// The linked runtime is not the one mujoco-rs binds.
+    #[error(
+        "MuJoCo runtime {found} found, flexjoint needs {MUJOCO_VERSION}: run `make mujoco` in the repository, or build with --no-default-features"
+    )]
+    Version {
+        /// The version of the loaded library.
+        found: String,
+    },
+    /// MuJoCo rejected the MJCF (its message is passed through).
+    #[error("{path}: MuJoCo rejects the model: {message}")]
+    Load {
+        /// The MJCF.
+        path: PathBuf,
+        /// MuJoCo's message.
+        message: String,
+    },
+    /// The MJCF lacks an element the URDF's joints require.
+    #[error(
+        "{path}: no {kind} '{name}' for the URDF's joint '{joint}' (regenerate it with `flexjoint model mjcf`)"
+    )]
+    Missing {
+        /// The MJCF.
+        path: PathBuf,
+        /// "joint", "tendon" or "actuator".
+        kind: &'static str,
+        /// The name looked for.
+        name: String,
+        /// The URDF joint it belongs to.
+        joint: String,
+    },
+    /// The MJCF has more or other degrees of freedom than the Spong arm.
+    #[error(
+        "{path}: expected {expected} hinge degrees of freedom and {motors} motors, found nq = {nq}, nv = {nv}, nu = {nu}"
+    )]
+    Shape {
+        /// The MJCF.
+        path: PathBuf,
+        /// 2n.
+        expected: usize,
+        /// n.
+        motors: usize,
+        /// Its nq.
+        nq: usize,
+        /// Its nv.
+        nv: usize,
+        /// Its nu.
+        nu: usize,
+    },
+}
+
+static LOGGING: Once = Once::new();
+
+/// Checks the linked runtime, and routes MuJoCo's own messages (which would otherwise go
+/// to stderr and MUJOCO_LOG.TXT) to the `log` crate: warnings are read from
+/// `mjData.warning` after each step instead.
+pub fn check_runtime() -> Result<(), MujocoError> {
+    let found = mujoco_rs::mujoco_version();
+    if found != MUJOCO_VERSION {
+        return Err(MujocoError::Version {
+            found: found.to_string(),
+        });
+    }
+    // SAFETY: `Once` runs this before any thread of this program loads a model or steps.
+    LOGGING.call_once(|| unsafe { mujoco_rs::logging::install_logging_hook() });
+    Ok(())
+}
+
+/// Address of one hinge in qpos and in qvel.
+#[derive(Clone, Copy, Debug)]
+struct Hinge {
+    qpos: usize,
+    dof: usize,
+}
+
+/// How to set up a MuJoCo run.
+#[derive(Clone, Debug)]
+pub struct Setup<'a> {
+    /// The MJCF file.
+    pub path: &'a Path,
+    /// The URDF's revolute joint names, base outwards.
+    pub joints: &'a [&'a str],
+    /// Plane of motion (sets the gravity).
+    pub plane: Plane,
+    /// Joint stiffnesses K_i of the run, N·m/rad (they replace the MJCF's nominal ones).
+    pub stiffness: &'a [f64],
+    /// The step mj_step takes, s.
+    pub dt: f64,
+    /// The model effects to apply (loop effects are ignored here).
+    pub effects: &'a [Effect],
+}
+
+/// An n-joint flexible-joint arm in MuJoCo.
+#[derive(Debug)]
+pub struct MujocoEngine<const N: usize> {
+    data: MjData<Box<MjModel>>,
+    links: [Hinge; N],
+    rotors: [Hinge; N],
+    actuators: [usize; N],
+    /// Gear ratio r_i: rotor hinge angle = r_i q2,i.
+    gear: SVector<f64, N>,
+    steps: u64,
+    dt: f64,
+}
+
+impl<const N: usize> MujocoEngine<N> {
+    /// Loads and sets up the model, and puts it in the state `start`.
+    pub fn new(setup: &Setup, start: &State<N>) -> Result<MujocoEngine<N>, MujocoError> {
+        check_runtime()?;
+        let path = setup.path;
+        let mut model = MjModel::from_xml(path).map_err(|e| MujocoError::Load {
+            path: path.into(),
+            message: match e {
+                MjModelError::LoadFailed(message) => {
+                    message.split_whitespace().collect::<Vec<_>>().join(" ")
+                }
+                other => format!("{other:?}"),
+            },
+        })?;
+        let (nq, nv, nu) = (
+            model.ffi().nq as usize,
+            model.ffi().nv as usize,
+            model.ffi().nu as usize,
+        );
+        if nq != 2 * N
+            || nv != 2 * N
+            || nu != N
+            || setup.joints.len() != N
+            || setup.stiffness.len() != N
+        {
+            return Err(MujocoError::Shape {
+                path: path.into(),
+                expected: 2 * N,
+                motors: N,
+                nq,
+                nv,
+                nu,
+            });
+        }
+        let missing = |kind: &'static str, name: &str, joint: &str| MujocoError::Missing {
+            path: path.into(),
+            kind,
+            name: name.into(),
+            joint: joint.into(),
+        };
+        let hinge = |model: &MjModel, name: &str, joint: &str| {
+            let info = model
+                .joint(name)
+                .ok_or_else(|| missing("joint", name, joint))?;
+            let view = info.view(model);
+            Ok::<_, MujocoError>(Hinge {
+                qpos: view.qposadr[0] as usize,
+                dof: view.dofadr[0] as usize,
+            })
+        };
+        let mut links = [Hinge { qpos: 0, dof: 0 }; N];
+        let mut rotors = links;
+        let mut actuators = [0; N];
+        let mut gear = SVector::<f64, N>::zeros();
+        for (i, joint) in setup.joints.iter().enumerate() {
+            let names = Names::of(joint);
+            links[i] = hinge(&model, &names.link, joint)?;
+            rotors[i] = hinge(&model, &names.rotor, joint)?;
+            model
+                .tendon(&names.spring)
+                .ok_or_else(|| missing("tendon", &names.spring, joint))?;
+            let actuator = model
+                .actuator(&names.motor)
+                .ok_or_else(|| missing("actuator", &names.motor, joint))?;
+            actuators[i] = actuator.id;
+            gear[i] = 1.0 / actuator.view(&model).gear[0];
+            let spring = model.tendon(&names.spring).expect("found above");
+            spring.view_mut(&mut model).stiffness[0] = setup.stiffness[i];
+        }
+        apply_effects(&mut model, setup);
+        let opt = model.opt_mut();
+        opt.timestep = setup.dt;
+        opt.integrator = MjtIntegrator::mjINT_RK4 as i32;
+        let g = setup.plane.gravity();
+        opt.gravity = [g.x, g.y, g.z];
+        let mut data = MjData::new(Box::new(model));
+        // MuJoCo precomputes inertia of simple bodies (dof_M0 …) when it compiles: the
+        // model effects changed inertias, so the constants are computed again.
+        data.set_const();
+        let mut engine = MujocoEngine {
+            data,
+            links,
+            rotors,
+            actuators,
+            gear,
+            steps: 0,
+            dt: setup.dt,
+        };
+        engine.set_state(start);
+        Ok(engine)
+    }
+
+    /// Puts the model in state `x` (and runs mj_forward).
+    pub fn set_state(&mut self, x: &State<N>) {
+        let qpos = self.data.qpos_mut();
+        for i in 0..N {
+            qpos[self.links[i].qpos] = x.q1[i];
+            qpos[self.rotors[i].qpos] = self.gear[i] * x.q2[i];
+        }
+        let qvel = self.data.qvel_mut();
+        for i in 0..N {
+            qvel[self.links[i].dof] = x.dq1[i];
+            qvel[self.rotors[i].dof] = self.gear[i] * x.dq2[i];
+        }
+        self.data.forward();
+    }
+
+    /// Sets the held torque u (link side, N·m).
+    fn set_torque(&mut self, u: &SVector<f64, N>) {
+        let ctrl = self.data.ctrl_mut();
+        for i in 0..N {
+            ctrl[self.actuators[i]] = u[i];
+        }
+    }
+
+    /// Spong-coordinate index (q1 then q2) of each MuJoCo dof, and its scale q_mj = r q.
+    fn coordinates(&self) -> Vec<(usize, usize, f64)> {
+        (0..N)
+            .map(|i| (self.links[i].dof, i, 1.0))
+            .chain((0..N).map(|i| (self.rotors[i].dof, N + i, self.gear[i])))
+            .collect()
+    }
+
+    /// MuJoCo's mass matrix, bias force (qfrc_bias) and passive force (qfrc_passive) at
+    /// the current state, in Spong coordinates (q1, q2): with q_mj = T q for
+    /// T = diag(1, r), M = Tᵀ M_mj T and forces f = Tᵀ f_mj.
+    pub fn dynamics_terms(&self) -> (DMatrix<f64>, DVector<f64>, DVector<f64>) {
+        let n = 2 * N;
+        let mut full = vec![0.0; n * n];
+        self.data
+            .full_m(&mut full)
+            .expect("the buffer holds nv × nv");
+        let map = self.coordinates();
+        let mut m = DMatrix::zeros(n, n);
+        let mut bias = DVector::zeros(n);
+        let mut passive = DVector::zeros(n);
+        for &(a, i, ta) in &map {
+            bias[i] = ta * self.data.qfrc_bias()[a];
+            passive[i] = ta * self.data.qfrc_passive()[a];
+            for &(b, j, tb) in &map {
+                m[(i, j)] = ta * full[a * n + b] * tb;
+            }
+        }
+        (m, bias, passive)
+    }
+
+    /// The first MuJoCo warning raised so far, as a message.
+    fn warning(&self) -> Option<String> {
+        let warnings = self.data.warning();
+        let named = [
+            (
+                MjtWarning::mjWARN_BADQACC,
+                "bad qacc (NaN, Inf or huge acceleration): the simulation is unstable",
+            ),
+            (
+                MjtWarning::mjWARN_BADQVEL,
+                "bad qvel (NaN, Inf or huge velocity)",
+            ),
+            (
+                MjtWarning::mjWARN_BADQPOS,
+                "bad qpos (NaN, Inf or huge position)",
+            ),
+            (
+                MjtWarning::mjWARN_BADCTRL,
+                "bad ctrl (NaN, Inf or huge control)",
+            ),
+            (MjtWarning::mjWARN_INERTIA, "non-physical inertia"),
+        ];
+        named
+            .into_iter()
+            .find(|(w, _)| warnings[*w as usize].number > 0)
+            .map(|(_, m)| format!("MuJoCo warning: {m}"))
+    }
+}
+
+/// Applies the model effects to the compiled model, on the link side of each joint.
+fn apply_effects(model: &mut MjModel, setup: &Setup) {
+    for effect in setup.effects {
+        for (i, joint) in setup.joints.iter().enumerate() {
+            let names = Names::of(joint);
+            let r = gear_of(model, &names.motor);
+            let link = model.joint(&names.link).expect("checked");
+            let rotor = model.joint(&names.rotor).expect("checked");
+            match *effect {
+                // On the rotor hinge (angle r q2) a coefficient c acts as c r² on q2.
+                Effect::Damping(b) => {
+                    link.view_mut(model).damping[0] = b;
+                    rotor.view_mut(model).damping[0] = b / (r * r);
+                }
+                Effect::Friction(f) => {
+                    link.view_mut(model).frictionloss[0] = f;
+                    rotor.view_mut(model).frictionloss[0] = f / r;
+                }
+                Effect::Stiffness(factor) => {
+                    let tendon = model.tendon(&names.spring).expect("checked");
+                    tendon.view_mut(model).stiffness[0] *= factor;
+                }
+                Effect::RotorInertia(factor) => {
+                    let body = model
+                        .body(&names.rotor)
+                        .expect("the rotor body is named after its hinge");
+                    body.view_mut(model)
+                        .inertia
+                        .iter_mut()
+                        .for_each(|v| *v *= factor);
+                }
+                Effect::Payload(mass) if i + 1 == setup.joints.len() => {
+                    add_payload(model, link_body(model, &names.link), mass)
+                }
+                _ => {}
+            }
+        }
+    }
+}
+
+fn gear_of(model: &MjModel, motor: &str) -> f64 {
+    1.0 / model.actuator(motor).expect("checked").view(model).gear[0]
+}
+
+/// The body a hinge moves.
+fn link_body(model: &MjModel, joint: &str) -> usize {
+    model.joint(joint).expect("checked").view(model).bodyid[0] as usize
+}
+
+/// A point mass at twice the body's centre-of-mass offset, merged into its inertia.
+fn add_payload(model: &mut MjModel, body: usize, mass: f64) {
+    if mass == 0.0 {
+        return;
+    }
+    let name = model
+        .id_to_name(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, body)
+        .expect("bodies of hinges are named")
+        .to_string();
+    let info = model.body(&name).expect("named");
+    let mut view = info.view_mut(model);
+    let m0 = view.mass[0];
+    let c0 = Vector3::new(view.ipos[0], view.ipos[1], view.ipos[2]);
+    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        view.iquat[0],
+        view.iquat[1],
+        view.iquat[2],
+        view.iquat[3],
+    ));
+    let r = q.to_rotation_matrix();
+    let i0 =
+        r * Matrix3::from_diagonal(&Vector3::new(
+            view.inertia[0],
+            view.inertia[1],
+            view.inertia[2],
+        )) * r.transpose();
+    let at = c0 * 2.0;
+    let total = m0 + mass;
+    let com = (c0 * m0 + at * mass) / total;
+    let shift = |m: f64, p: &Vector3<f64>| {
+        let d = p - com;
+        (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * m
+    };
+    let inertia = i0 + shift(m0, &c0) + shift(mass, &at);
+    let eigen = inertia.symmetric_eigen();
+    let mut axes = eigen.eigenvectors;
+    if axes.determinant() < 0.0 {
+        axes.column_mut(2).neg_mut();
+    }
+    let iq = UnitQuaternion::from_matrix(&axes);
+    view.mass[0] = total;
+    view.ipos.copy_from_slice(com.as_slice());
+    view.inertia.copy_from_slice(eigen.eigenvalues.as_slice());
+    view.iquat.copy_from_slice(&[iq.w, iq.i, iq.j, iq.k]);
+}
+
+impl<const N: usize> Engine<N> for MujocoEngine<N> {
+    fn name(&self) -> &'static str {
+        "mujoco"
+    }
+
+    fn time(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    fn state(&self) -> State<N> {
+        let (qpos, qvel) = (self.data.qpos(), self.data.qvel());
+        State {
+            q1: SVector::from_fn(|i, _| qpos[self.links[i].qpos]),
+            dq1: SVector::from_fn(|i, _| qvel[self.links[i].dof]),
+            q2: SVector::from_fn(|i, _| qpos[self.rotors[i].qpos] / self.gear[i]),
+            dq2: SVector::from_fn(|i, _| qvel[self.rotors[i].dof] / self.gear[i]),
+        }
+    }
+
+    fn step(&mut self, u: &SVector<f64, N>) -> Result<(), EngineError> {
+        self.set_torque(u);
+        self.data.step();
+        self.steps += 1;
+        match self.warning() {
+            None => Ok(()),
+            Some(message) => Err(EngineError::Simulator {
+                engine: "mujoco",
+                time: self.time(),
+                message,
+            }),
+        }
+    }
+}

@@ -1,0 +1,317 @@
+//! The runners: sampled data (one engine, or two in lockstep) and continuous time.
+
+use nalgebra::SVector;
+
+use super::metrics::MetricsRecorder;
+use super::record::{Difference, RecordError, Recorder, Sample};
+use super::{Divergence, Outcome, Scenario};
+use crate::control::{Controller, Output};
+use crate::effects::Loop;
+use crate::engine::Engine;
+use crate::engine::continuous::{self, Ending};
+use crate::reference::Jet;
+use crate::robot::{Plant, State};
+
+/// One engine with its own controller and loop effects, stepped at the control rate.
+struct Stream<'a, const N: usize> {
+    engine: &'a mut dyn Engine<N>,
+    controller: Box<dyn Controller<N>>,
+    effects: Loop<N>,
+    z: Vec<f64>,
+    z_dot: Vec<f64>,
+    metrics: MetricsRecorder<N>,
+    divergence: Option<Divergence>,
+    /// The torque that reaches the plant over the current period.
+    applied: SVector<f64, N>,
+}
+
+/// What a stream saw and did at one tick.
+struct Tick<const N: usize> {
+    state: State<N>,
+    output: Output<N>,
+}
+
+impl<'a, const N: usize> Stream<'a, N> {
+    fn new(
+        scenario: &Scenario<N>,
+        engine: &'a mut dyn Engine<N>,
+        effects: Loop<N>,
+    ) -> Stream<'a, N> {
+        let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+        let mut z = vec![0.0; controller.state_len()];
+        controller.initial_state(&mut z);
+        let z_dot = vec![0.0; z.len()];
+        Stream {
+            engine,
+            controller,
+            effects,
+            z,
+            z_dot,
+            metrics: MetricsRecorder::default(),
+            divergence: None,
+            applied: SVector::zeros(),
+        }
+    }
+
+    fn alive(&self) -> bool {
+        self.divergence.is_none()
+    }
+
+    /// Reads the state, evaluates the controller on what it measures, records the sample;
+    /// `None` once the stream has diverged.
+    fn observe(
+        &mut self,
+        scenario: &Scenario<N>,
+        t: f64,
+        reference: &Jet<N>,
+        recorder: &mut dyn Recorder<N>,
+    ) -> Result<Option<Tick<N>>, RecordError> {
+        if !self.alive() {
+            return Ok(None);
+        }
+        let state = self.engine.state();
+        if let Some((signal, value)) = scenario.limits.check_state(&state) {
+            self.divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            return Ok(None);
+        }
+        let measured = self.effects.measure(&state);
+        let output = self
+            .controller
+            .control(reference, &measured, &self.z, &mut self.z_dot);
+        self.applied = self.effects.actuate(&output.u);
+        let sample = Sample {
+            engine: self.engine.name(),
+            t,
+            state: &state,
+            measured: &measured,
+            reference,
+            output: &output,
+            applied: &self.applied,
+            controller_state: &self.z,
+            lyapunov_integral: None,
+        };
+        self.metrics.record(&sample)?;
+        recorder.record(&sample)?;
+        if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
+            self.divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            return Ok(None);
+        }
+        Ok(Some(Tick { state, output }))
+    }
+
+    /// Holds the torque over one control period: the controller state by forward Euler,
+    /// the plant by its engine's steps.
+    fn advance(&mut self, period: f64, substeps: usize) {
+        if !self.alive() {
+            return;
+        }
+        self.z
+            .iter_mut()
+            .zip(&self.z_dot)
+            .for_each(|(z, dz)| *z += period * dz);
+        for _ in 0..substeps {
+            if let Err(e) = self.engine.step(&self.applied) {
+                self.divergence = Some(Divergence {
+                    time: self.engine.time(),
+                    signal: e.to_string(),
+                    value: f64::NAN,
+                });
+                return;
+            }
+        }
+    }
+
+    fn outcome(&self) -> Outcome {
+        Outcome {
+            engine: self.engine.name(),
+            metrics: self.metrics.metrics(),
+            divergence: self.divergence.clone(),
+        }
+    }
+}
+
+/// The largest MuJoCo − analytic differences over a lockstep run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Differences {
+    /// max over the run of |x_b − x_a|∞.
+    pub max_state_difference: f64,
+    /// max over the run of |u_b − u_a|∞, N·m.
+    pub max_torque_difference: f64,
+    /// max over the run of |q̃1_b − q̃1_a|∞, rad.
+    pub max_tracking_difference: f64,
+}
+
+/// Steps the streams together on the control grid until the end or until all diverged;
+/// with two streams, records their differences while both run.
+fn run_streams<const N: usize>(
+    scenario: &Scenario<N>,
+    streams: &mut [Stream<'_, N>],
+    recorder: &mut dyn Recorder<N>,
+) -> Result<Differences, RecordError> {
+    let period = scenario.timing.period();
+    let substeps = scenario.timing.substeps();
+    let steps = scenario.steps();
+    let mut differences = Differences::default();
+    for k in 0..=steps {
+        let t = k as f64 * period;
+        let reference = scenario.reference.jet(t);
+        let mut ticks = Vec::with_capacity(streams.len());
+        for stream in streams.iter_mut() {
+            ticks.push(stream.observe(scenario, t, &reference, recorder)?);
+        }
+        if let [Some(a), Some(b)] = ticks.as_slice() {
+            let d = Difference {
+                t,
+                state: State {
+                    q1: b.state.q1 - a.state.q1,
+                    dq1: b.state.dq1 - a.state.dq1,
+                    q2: b.state.q2 - a.state.q2,
+                    dq2: b.state.dq2 - a.state.dq2,
+                },
+                torque: b.output.u - a.output.u,
+                tracking: b.output.signals.q1_error - a.output.signals.q1_error,
+            };
+            differences.max_state_difference = differences
+                .max_state_difference
+                .max(b.state.max_difference(&a.state));
+            differences.max_torque_difference =
+                differences.max_torque_difference.max(d.torque.amax());
+            differences.max_tracking_difference =
+                differences.max_tracking_difference.max(d.tracking.amax());
+            recorder.record_difference(&d)?;
+        }
+        if k == steps || streams.iter().all(|s| !s.alive()) {
+            break;
+        }
+        streams.iter_mut().for_each(|s| s.advance(period, substeps));
+    }
+    Ok(differences)
+}
+
+/// Sampled-data run of one engine: at each control tick read the state, compute and hold
+/// the torque (through the scenario's loop effects), integrate the controller state by
+/// forward Euler over the period and step the engine.
+pub fn run_sampled<const N: usize>(
+    scenario: &Scenario<N>,
+    engine: &mut dyn Engine<N>,
+    recorder: &mut dyn Recorder<N>,
+) -> Result<Outcome, RecordError> {
+    let effects = Loop::new(&scenario.effects, scenario.timing.rate, scenario.seed);
+    let mut streams = [Stream::new(scenario, engine, effects)];
+    run_streams(scenario, &mut streams, recorder)?;
+    Ok(streams[0].outcome())
+}
+
+/// Two engines in lockstep from the same initial state, each driven by its own
+/// controller instance; the scenario's effects act on `perturbed` only.
+pub fn run_lockstep<const N: usize>(
+    scenario: &Scenario<N>,
+    reference: &mut dyn Engine<N>,
+    perturbed: &mut dyn Engine<N>,
+    recorder: &mut dyn Recorder<N>,
+) -> Result<(Outcome, Outcome, Differences), RecordError> {
+    let effects = Loop::new(&scenario.effects, scenario.timing.rate, scenario.seed);
+    let mut streams = [
+        Stream::new(scenario, reference, Loop::new(&[], scenario.timing.rate, 0)),
+        Stream::new(scenario, perturbed, effects),
+    ];
+    let differences = run_streams(scenario, &mut streams, recorder)?;
+    Ok((streams[0].outcome(), streams[1].outcome(), differences))
+}
+
+/// Continuous-time run: the controller inside the ODE, samples on the control grid.
+pub fn run_continuous<const N: usize>(
+    scenario: &Scenario<N>,
+    recorder: &mut dyn Recorder<N>,
+) -> Result<Outcome, RecordError> {
+    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    let rigid = scenario.plant.rigid();
+    let (plant, start, engine): (&dyn Plant<N>, State<N>, &'static str) =
+        if scenario.controller.is_rigid() {
+            (&rigid, super::rigid_start(&scenario.start), "rigid")
+        } else {
+            (&scenario.plant, scenario.start, "analytic")
+        };
+    let mut z0 = vec![0.0; controller.state_len()];
+    controller.initial_state(&mut z0);
+    let mut z_dot = z0.clone();
+    let mut metrics = MetricsRecorder::<N>::default();
+    let mut divergence = None;
+    let mut failure: Option<RecordError> = None;
+    let nz = z0.len();
+    let mut on_sample = |t: f64, y: &[f64]| -> bool {
+        let x = State::<N>::read_from(y);
+        if let Some((signal, value)) = scenario.limits.check_state(&x) {
+            divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            return false;
+        }
+        let z = &y[4 * N..4 * N + nz];
+        let reference = scenario.reference.jet(t);
+        let output = controller.control(&reference, &x, z, &mut z_dot);
+        let sample = Sample {
+            engine,
+            t,
+            state: &x,
+            measured: &x,
+            reference: &reference,
+            output: &output,
+            applied: &output.u,
+            controller_state: z,
+            lyapunov_integral: Some(y[4 * N + nz]),
+        };
+        if let Err(e) = metrics
+            .record(&sample)
+            .and_then(|()| recorder.record(&sample))
+        {
+            failure = Some(e);
+            return false;
+        }
+        if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
+            divergence = Some(Divergence {
+                time: t,
+                signal,
+                value,
+            });
+            return false;
+        }
+        true
+    };
+    let ending = continuous::integrate(
+        plant,
+        controller.as_ref(),
+        &scenario.reference,
+        &start,
+        &z0,
+        scenario.timing.period(),
+        scenario.steps(),
+        &scenario.timing.integrator,
+        &mut on_sample,
+    );
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if let Ending::Failed { time, message } = ending {
+        divergence.get_or_insert(Divergence {
+            time,
+            signal: message,
+            value: f64::NAN,
+        });
+    }
+    Ok(Outcome {
+        engine,
+        metrics: metrics.metrics(),
+        divergence,
+    })
+}
