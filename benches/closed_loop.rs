@@ -38,6 +38,7 @@ fn scenario(controller: ControllerKind) -> Scenario<2> {
         limits: Limits::default(),
         effects: Vec::new(),
         seed: 1,
+        stop: Default::default(),
     }
 }
 

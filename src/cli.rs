@@ -2,6 +2,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize};
 
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
@@ -10,7 +12,7 @@ use flexjoint::control::ControllerKind;
 use flexjoint::effects::Effect;
 use flexjoint::engine::continuous::Integrator;
 use flexjoint::experiment::campaign::{self, Engines, ReferenceKind, Request};
-use flexjoint::experiment::{Mode, Timing};
+use flexjoint::experiment::{Mode, Stop, Timing};
 use flexjoint::report;
 use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, Plane};
@@ -160,6 +162,12 @@ struct RunArgs {
     /// Write the time series of a single-controller run as CSV (default path under --out).
     #[arg(long, value_name = "PATH", num_args = 0..=1, default_missing_value = "")]
     csv: Option<PathBuf>,
+    /// Write the MCAP recording here (default: <out>/<robot>-<engine>-<mode>.mcap).
+    #[arg(long, value_name = "PATH", conflicts_with = "no_mcap")]
+    mcap: Option<PathBuf>,
+    /// Write no MCAP recording.
+    #[arg(long)]
+    no_mcap: bool,
     /// Folder for outputs without an explicit path.
     #[arg(long, value_name = "DIR", default_value = "logs")]
     out: PathBuf,
@@ -208,8 +216,26 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             if let Some(path) = &request.csv {
                 println!("time series: {}", path.display());
             }
+            if let Some(path) = &request.mcap {
+                println!(
+                    "recording: {} (open it in Foxglove with the layout models/foxglove-layout.json)",
+                    path.display()
+                );
+            }
         }
         FormatArg::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
+    }
+    if let Some(signal) = request.stop.requested() {
+        let name = if signal == signal_hook::consts::SIGINT as usize {
+            "SIGINT"
+        } else {
+            "SIGTERM"
+        };
+        eprintln!(
+            "flexjoint: stopped by {name}; {} run(s) reported, every output closed and readable",
+            rows.len()
+        );
+        return Ok(ExitCode::from(128 + signal as u8));
     }
     // A single run (one law at one stiffness, on one engine or two in lockstep) that
     // diverged is a failed command; in a campaign a divergence is a result among others.
@@ -266,6 +292,22 @@ impl RunArgs {
             .iter()
             .map(|e| Effect::parse(e))
             .collect::<Result<Vec<_>, _>>()?;
+        let mcap = match (self.mcap, self.no_mcap) {
+            (_, true) => None,
+            (Some(path), false) => Some(path),
+            (None, false) => {
+                let engine = format!("{:?}", self.engine).to_lowercase();
+                let mode = format!("{:?}", self.mode).to_lowercase();
+                let name = format!("{}-{engine}-{mode}.mcap", description.name);
+                Some(output_folder(&self.out)?.join(name))
+            }
+        };
+        let provenance = [(
+            "command".to_string(),
+            std::env::args().collect::<Vec<_>>().join(" "),
+        )]
+        .into();
+        let stop = Stop::new(interruption()?);
         Ok(Request {
             description,
             engines: match self.engine {
@@ -300,8 +342,27 @@ impl RunArgs {
                 },
             },
             csv,
+            mcap,
+            provenance,
+            stop,
         })
     }
+}
+
+/// Turns SIGINT and SIGTERM into a stop request: the runs end at their next tick, the
+/// outputs are closed, and the command exits with 128 + the signal. A second signal
+/// ends the process at once.
+fn interruption() -> anyhow::Result<Arc<AtomicUsize>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = Arc::new(AtomicUsize::new(0));
+    let again = Arc::new(AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(signal, 128 + signal, again.clone())
+            .and_then(|_| signal_hook::flag::register(signal, again.clone()))
+            .and_then(|_| signal_hook::flag::register_usize(signal, stop.clone(), signal as usize))
+            .context("cannot install the signal handlers")?;
+    }
+    Ok(stop)
 }
 
 fn positive(option: &str, value: f64) -> anyhow::Result<()> {

@@ -7,6 +7,7 @@ use crate::util::{flexjoint, scratch};
 fn json_rows_carry_the_documented_keys() {
     let run = flexjoint(&[
         "run",
+        "--no-mcap",
         "--controller",
         "passivity,decoupling",
         "--stiffness",
@@ -46,6 +47,7 @@ fn json_rows_carry_the_documented_keys() {
 #[test]
 fn the_rigid_baseline_runs_on_the_rigid_engine() {
     let run = flexjoint(&[
+        "--no-mcap",
         "--controller",
         "slotine-li",
         "--stiffness",
@@ -66,6 +68,7 @@ fn csv_time_series_has_one_row_per_control_period() {
     let path = dir.join("run.csv");
     let run = flexjoint(&[
         "run",
+        "--no-mcap",
         "--controller",
         "passivity",
         "--stiffness",
@@ -96,6 +99,7 @@ fn a_single_diverged_run_exits_non_zero_after_writing_its_outputs() {
     let dir = scratch("cli-diverged");
     let path = dir.join("bs.csv");
     let run = flexjoint(&[
+        "--no-mcap",
         "--controller",
         "backstepping",
         "--stiffness",
@@ -136,7 +140,15 @@ fn a_single_diverged_run_exits_non_zero_after_writing_its_outputs() {
 
 #[test]
 fn a_campaign_with_a_divergence_reports_it_and_goes_on() {
-    let run = flexjoint(&["--stiffness", "B", "--duration", "1", "--format", "json"]);
+    let run = flexjoint(&[
+        "--no-mcap",
+        "--stiffness",
+        "B",
+        "--duration",
+        "1",
+        "--format",
+        "json",
+    ]);
     assert_eq!(run.code, 0, "{}", run.stderr);
     let rows: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
     let rows = rows.as_array().unwrap();

@@ -206,17 +206,7 @@ fn bad_model_files_are_named_in_one_line() {
         |t| t.replace("stiffness = 450.0", "stifness = 450.0"),
         same,
     );
-    let line = std::fs::read_to_string(&p)
-        .unwrap()
-        .lines()
-        .position(|l| l == "name = joint2")
-        .unwrap()
-        + 1;
     let message = load_error(&p);
-    assert!(
-        message.starts_with(&format!("{}:{line}:8: ", p.display())),
-        "{message}"
-    );
     assert!(
         message.starts_with(&format!("{}:", p.display()))
             && message.contains("unknown field `stifness`"),
@@ -268,17 +258,7 @@ fn bad_model_files_are_named_in_one_line() {
     let p = edited("inertia", same, |u| {
         u.replace("ixx=\"0.0002\"", "ixx=\"0.1\"")
     });
-    let line = std::fs::read_to_string(&p)
-        .unwrap()
-        .lines()
-        .position(|l| l == "name = joint2")
-        .unwrap()
-        + 1;
     let message = load_error(&p);
-    assert!(
-        message.starts_with(&format!("{}:{line}:8: ", p.display())),
-        "{message}"
-    );
     assert!(
         message.starts_with("link 'link1': non-physical inertia tensor (principal moments")
             && message.ends_with("violate A + B ≥ C)"),

@@ -272,6 +272,7 @@ fn edited_mjcf(name: &str, edit: impl Fn(&str) -> String) -> std::path::PathBuf 
 
 fn mujoco_error(model: &std::path::Path) -> String {
     let run = flexjoint(&[
+        "--no-mcap",
         "--engine",
         "mujoco",
         "--controller",
@@ -327,6 +328,7 @@ fn a_diverging_mujoco_run_is_reported_and_its_data_kept() {
     let dir = scratch("mujoco-diverged");
     let csv = dir.join("run.csv");
     let run = flexjoint(&[
+        "--no-mcap",
         "--engine",
         "mujoco",
         "--controller",

@@ -8,5 +8,6 @@ mod jets;
 mod model;
 #[cfg(feature = "mujoco")]
 mod mujoco;
+mod recording;
 mod reference;
 mod theorems;

@@ -87,6 +87,25 @@ impl<const N: usize> Gains<N> {
     }
 }
 
+impl<const N: usize> Gains<N> {
+    /// Every gain as `name → [v1, v2, …]`, for provenance records.
+    pub fn describe(&self) -> std::collections::BTreeMap<String, String> {
+        let v = |x: &SVector<f64, N>| format!("{:?}", x.as_slice());
+        [
+            ("lambda1", v(&self.rigid.lambda)),
+            ("b1", v(&self.rigid.damping)),
+            ("k1", v(&self.decoupling.k1)),
+            ("k2", v(&self.decoupling.k2)),
+            ("backstepping_c", self.backstepping_c.to_string()),
+            ("lambda2", v(&self.passivity.lambda)),
+            ("b2", v(&self.passivity.damping)),
+        ]
+        .into_iter()
+        .map(|(k, v)| (format!("gains.{k}"), v))
+        .collect()
+    }
+}
+
 fn positive(name: &'static str, value: f64) -> Result<f64, ModelError> {
     if value > 0.0 && value.is_finite() {
         Ok(value)

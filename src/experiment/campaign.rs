@@ -2,17 +2,20 @@
 //! one set of options, run in parallel (rayon), each run independent and deterministic,
 //! results in a fixed order whatever the thread count.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
 use super::record::Tee;
 use super::{
-    ForDof, Limits, Mode, Outcome, RecordError, Recorder, Scenario, Timing, dispatch, run,
+    ForDof, Limits, Mode, Outcome, RecordError, Recorder, Scenario, Stop, Timing, dispatch, run,
 };
 use crate::control::{ControllerKind, Gains};
 use crate::effects::Effect;
 use crate::log::csv::CsvRecorder;
+use crate::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
+use crate::log::scene::Scene;
 use crate::reference::Reference;
 use crate::report::Row;
 use crate::robot::description::{ModelError, StiffnessSet};
@@ -63,6 +66,13 @@ pub struct Request {
     pub seed: u64,
     /// Where to write the time series of each run as CSV (one controller only).
     pub csv: Option<PathBuf>,
+    /// Where to write the MCAP recording of the campaign.
+    pub mcap: Option<PathBuf>,
+    /// A request to stop early (signals), shared by the runs.
+    pub stop: Stop,
+    /// What the recording's `flexjoint` metadata says about the command (its line,
+    /// options); the options of the request are added to it.
+    pub provenance: BTreeMap<String, String>,
 }
 
 /// Why a campaign could not run.
@@ -154,6 +164,7 @@ impl Request {
             limits: Limits::default(),
             effects: self.effects.clone(),
             seed: self.seed,
+            stop: self.stop.clone(),
         })
     }
 
@@ -167,13 +178,91 @@ impl Request {
         }
     }
 
-    /// Runs one spec, feeding `recorder`, and returns its rows.
+    /// The `flexjoint` metadata of the recording.
+    fn provenance(&self) -> Provenance {
+        let mut entries = self.provenance.clone();
+        let t = &self.timing;
+        let list = |items: Vec<String>| items.join(" ");
+        let options = [
+            ("engines", format!("{:?}", self.engines).to_lowercase()),
+            ("plane", self.plane.name().into()),
+            ("reference", format!("{:?}", self.reference)),
+            ("mode", t.mode.name().into()),
+            ("rate_hz", t.rate.to_string()),
+            ("dt_s", t.dt().to_string()),
+            (
+                "integrator",
+                format!(
+                    "dop853 rtol={} atol={}",
+                    t.integrator.rtol, t.integrator.atol
+                ),
+            ),
+            ("duration_s", self.duration.to_string()),
+            ("seed", self.seed.to_string()),
+            (
+                "effects",
+                list(self.effects.iter().map(Effect::label).collect()),
+            ),
+            (
+                "controllers",
+                list(
+                    self.controllers
+                        .iter()
+                        .map(|c| c.name().to_string())
+                        .collect(),
+                ),
+            ),
+            (
+                "stiffness_sets",
+                list(
+                    self.stiffness_sets
+                        .iter()
+                        .map(|s| format!("{}={:?}", s.name, s.stiffness))
+                        .collect(),
+                ),
+            ),
+        ];
+        entries.extend(options.into_iter().map(|(k, v)| (k.to_string(), v)));
+        Provenance { entries }
+    }
+
+    /// How one run appears in the recording.
+    fn run_info<const N: usize>(&self, spec: &RunSpec, scenario: &Scenario<N>) -> RunInfo {
+        let mut metadata = scenario.gains.describe();
+        metadata.insert("controller".into(), spec.controller.name().into());
+        metadata.insert("equation".into(), spec.controller.equation().into());
+        metadata.insert("stiffness_set".into(), spec.stiffness.name.clone());
+        metadata.insert(
+            "stiffness".into(),
+            format!("{:?}", spec.stiffness.stiffness),
+        );
+        let on = if self.engines == Engines::Analytic {
+            "analytic"
+        } else {
+            "mujoco"
+        };
+        RunInfo {
+            name: format!(
+                "{}/{}",
+                topic_safe(spec.controller.name()),
+                topic_safe(&spec.stiffness.name)
+            ),
+            metadata,
+            effects: (on.into(), self.effects.iter().map(Effect::label).collect()),
+            noise: self
+                .effects
+                .iter()
+                .any(|e| matches!(e, Effect::Noise(s) if *s > 0.0)),
+        }
+    }
+
+    /// Runs one scenario, feeding `recorder`, and returns its rows.
     fn run_one<const N: usize>(
         &self,
         spec: &RunSpec,
+        scenario: &Scenario<N>,
         recorder: &mut dyn Recorder<N>,
     ) -> Result<Vec<Row>, CampaignError> {
-        let scenario = self.scenario::<N>(spec)?;
         let row = |outcome: Outcome| {
             Row::new(
                 spec.controller,
@@ -185,7 +274,7 @@ impl Request {
             )
         };
         match self.engines {
-            Engines::Analytic => Ok(vec![row(run(&scenario, recorder)?)]),
+            Engines::Analytic => Ok(vec![row(run(scenario, recorder)?)]),
             #[cfg(feature = "mujoco")]
             Engines::Mujoco | Engines::Both => {
                 use crate::engine::mujoco::{MujocoEngine, Setup};
@@ -208,7 +297,7 @@ impl Request {
                 let mut mujoco = MujocoEngine::<N>::new(&setup, &scenario.start)?;
                 let mut analytic = scenario.spong_engine();
                 let (a, m, differences) =
-                    super::run_lockstep(&scenario, &mut analytic, &mut mujoco, recorder)?;
+                    super::run_lockstep(scenario, &mut analytic, &mut mujoco, recorder)?;
                 let m = row(m).with_differences(differences);
                 Ok(if self.engines == Engines::Both {
                     vec![row(a), m]
@@ -232,42 +321,72 @@ impl ForDof for Execute<'_> {
     fn call<const N: usize>(self) -> Self::Output {
         let request = self.0;
         let specs = request.specs();
-        let rows: Vec<Vec<Row>> = match &request.csv {
-            // One file per written stream; the request was validated to hold one controller.
-            Some(path) => specs
-                .iter()
-                .map(|spec| {
-                    let streams = request.streams(spec.controller);
-                    let mut files = streams
-                        .iter()
-                        .map(|&engine| {
-                            let file = csv_path(
+        let log = match &request.mcap {
+            Some(path) => Some(McapLog::create(
+                path,
+                &request.description,
+                &request.provenance(),
+            )?),
+            None => None,
+        };
+        let scene = Scene::new(&request.description);
+        let run = |spec: &RunSpec| -> Result<Vec<Row>, CampaignError> {
+            if request.stop.requested().is_some() {
+                // Stopped before this run began: nothing to report.
+                return Ok(Vec::new());
+            }
+            let scenario = request.scenario::<N>(spec)?;
+            let streams = request.streams(spec.controller);
+            let mut csv = match &request.csv {
+                Some(path) => streams
+                    .iter()
+                    .map(|&engine| {
+                        CsvRecorder::create(
+                            &csv_path(
                                 path,
                                 specs.len() > 1,
                                 &spec.stiffness,
                                 streams.len() > 1,
                                 engine,
-                            );
-                            CsvRecorder::create(&file, engine)
-                        })
-                        .collect::<Result<Vec<_>, _>>()?;
-                    let mut tee = Tee(files
-                        .iter_mut()
-                        .map(|f| f as &mut dyn Recorder<N>)
-                        .collect());
-                    let rows = request.run_one::<N>(spec, &mut tee)?;
-                    drop(tee);
-                    files.into_iter().try_for_each(CsvRecorder::finish)?;
-                    Ok(rows)
-                })
-                .collect::<Result<_, CampaignError>>()?,
-            None => specs
-                .par_iter()
-                .map(|spec| request.run_one::<N>(spec, &mut ()))
-                .collect::<Result<_, _>>()?,
+                            ),
+                            engine,
+                        )
+                    })
+                    .collect::<Result<Vec<_>, _>>()?,
+                None => Vec::new(),
+            };
+            let mut mcap = match &log {
+                Some(log) => Some(RunLog::new(log, &scene, request.run_info(spec, &scenario))?),
+                None => None,
+            };
+            let mut recorders: Vec<&mut dyn Recorder<N>> =
+                csv.iter_mut().map(|c| c as &mut dyn Recorder<N>).collect();
+            if let Some(m) = mcap.as_mut() {
+                recorders.push(m);
+            }
+            let rows = request.run_one::<N>(spec, &scenario, &mut Tee(recorders));
+            csv.into_iter().try_for_each(CsvRecorder::finish)?;
+            let rows = rows?;
+            if let Some(m) = mcap {
+                m.finish(&rows)?;
+            }
+            Ok(rows)
         };
+        let rows: Result<Vec<Vec<Row>>, CampaignError> = specs.par_iter().map(run).collect();
+        // Close the recording whatever happened, so that it is readable up to the failure.
+        let closed = log.as_ref().map_or(Ok(()), McapLog::finish);
+        let rows = rows?;
+        closed?;
         Ok(rows.into_iter().flatten().collect())
     }
+}
+
+/// A name as it can appear unquoted in a Foxglove message path: letters, digits and
+/// `_` (so `backstepping-robust` becomes `backstepping_robust`, `1,4` becomes `1_4`).
+pub fn topic_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect()
 }
 
 /// The CSV file of one stream: `path` itself if it is the only one, else `path` with the

@@ -7,6 +7,9 @@ pub mod metrics;
 pub mod record;
 pub mod runner;
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use nalgebra::SVector;
 use serde::Serialize;
 
@@ -160,6 +163,28 @@ pub struct Scenario<const N: usize> {
     pub effects: Vec<Effect>,
     /// Seed of the measurement noise.
     pub seed: u64,
+    /// A request to stop early (a signal to the process).
+    pub stop: Stop,
+}
+
+/// A request to stop runs early, shared by every run of a campaign: the number of the
+/// signal that asked for it, or 0.
+#[derive(Clone, Debug, Default)]
+pub struct Stop(Option<Arc<AtomicUsize>>);
+
+impl Stop {
+    /// A stop that `flag` triggers when it holds a non-zero signal number.
+    pub fn new(flag: Arc<AtomicUsize>) -> Stop {
+        Stop(Some(flag))
+    }
+
+    /// The signal that asked to stop, if any.
+    pub fn requested(&self) -> Option<usize> {
+        self.0
+            .as_ref()
+            .map(|f| f.load(Ordering::Relaxed))
+            .filter(|&s| s != 0)
+    }
 }
 
 impl<const N: usize> Scenario<N> {
@@ -216,6 +241,8 @@ pub struct Outcome {
     pub metrics: Metrics,
     /// `None` if the run reached its end.
     pub divergence: Option<Divergence>,
+    /// Simulation time at which a stop request ended the run, s.
+    pub interrupted: Option<f64>,
 }
 
 /// Runs a scenario on the analytic side (Spong model, or rigid model for the baseline)

@@ -21,6 +21,7 @@ struct Stream<'a, const N: usize> {
     z_dot: Vec<f64>,
     metrics: MetricsRecorder<N>,
     divergence: Option<Divergence>,
+    interrupted: Option<f64>,
     /// The torque that reaches the plant over the current period.
     applied: SVector<f64, N>,
 }
@@ -49,6 +50,7 @@ impl<'a, const N: usize> Stream<'a, N> {
             z_dot,
             metrics: MetricsRecorder::default(),
             divergence: None,
+            interrupted: None,
             applied: SVector::zeros(),
         }
     }
@@ -134,6 +136,7 @@ impl<'a, const N: usize> Stream<'a, N> {
             engine: self.engine.name(),
             metrics: self.metrics.metrics(),
             divergence: self.divergence.clone(),
+            interrupted: self.interrupted,
         }
     }
 }
@@ -162,6 +165,13 @@ fn run_streams<const N: usize>(
     let mut differences = Differences::default();
     for k in 0..=steps {
         let t = k as f64 * period;
+        if scenario.stop.requested().is_some() {
+            streams
+                .iter_mut()
+                .filter(|s| s.alive())
+                .for_each(|s| s.interrupted = Some(t));
+            break;
+        }
         let reference = scenario.reference.jet(t);
         let mut ticks = Vec::with_capacity(streams.len());
         for stream in streams.iter_mut() {
@@ -247,7 +257,12 @@ pub fn run_continuous<const N: usize>(
     let mut divergence = None;
     let mut failure: Option<RecordError> = None;
     let nz = z0.len();
+    let mut interrupted = None;
     let mut on_sample = |t: f64, y: &[f64]| -> bool {
+        if scenario.stop.requested().is_some() {
+            interrupted = Some(t);
+            return false;
+        }
         let x = State::<N>::read_from(y);
         if let Some((signal, value)) = scenario.limits.check_state(&x) {
             divergence = Some(Divergence {
@@ -313,5 +328,6 @@ pub fn run_continuous<const N: usize>(
         engine,
         metrics: metrics.metrics(),
         divergence,
+        interrupted,
     })
 }

@@ -1,3 +1,6 @@
-//! Recordings of runs: CSV time series and (feature-independent) MCAP files for Foxglove.
+//! Recordings of runs: CSV time series, and MCAP files that replay in Foxglove (plots of
+//! every signal, the engine differences, and both arms in 3D).
 
 pub mod csv;
+pub mod mcap;
+pub mod scene;

@@ -38,12 +38,14 @@ pub struct Row {
     pub rms_torque: f64,
     /// Σ|Δu| over the control grid and the joints, N·m.
     pub torque_variation: f64,
-    /// "completed" (reached the end within the bounds) or "diverged".
+    /// "completed" (reached the end within the bounds), "diverged" or "interrupted".
     pub status: &'static str,
     /// Time of divergence, s, or null.
     pub diverged_at: Option<f64>,
     /// The signal that left its bounds, or null.
     pub diverged_signal: Option<String>,
+    /// Simulation time at which a signal stopped the run, s, or null.
+    pub interrupted_at: Option<f64>,
     /// max over the run of |x_mujoco − x_analytic|∞ (MuJoCo rows of lockstep runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_state_difference: Option<f64>,
@@ -83,11 +85,12 @@ impl Row {
             peak_torque: m.peak_torque,
             rms_torque: m.rms_torque,
             torque_variation: m.torque_variation,
-            status: if outcome.divergence.is_some() {
-                "diverged"
-            } else {
-                "completed"
+            status: match (&outcome.divergence, outcome.interrupted) {
+                (Some(_), _) => "diverged",
+                (None, Some(_)) => "interrupted",
+                (None, None) => "completed",
             },
+            interrupted_at: outcome.interrupted,
             diverged_at: outcome.divergence.as_ref().map(|d| d.time),
             diverged_signal: outcome.divergence.map(|d| d.signal),
             max_state_difference: None,
@@ -131,8 +134,9 @@ pub fn table(rows: &[Row]) -> String {
     ];
     let mut lines: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
     for r in rows {
-        let status = match (&r.diverged_at, &r.diverged_signal) {
-            (Some(t), Some(signal)) => format!("diverged at {t:.4} s ({signal})"),
+        let status = match (&r.diverged_at, &r.diverged_signal, r.interrupted_at) {
+            (Some(t), Some(signal), _) => format!("diverged at {t:.4} s ({signal})"),
+            (_, _, Some(t)) => format!("interrupted at {t:.4} s"),
             _ => "completed".to_string(),
         };
         lines.push(vec![

@@ -5,7 +5,7 @@
 //! time jet the controllers need. Hand-written closed forms exist only in tests, as
 //! cross-checks.
 
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use num_dual::Dual;
 
 use crate::scalar::Real;
@@ -36,6 +36,18 @@ pub struct Link {
 }
 
 impl Link {
+    /// Pose of joint i's frame in the previous link's frame (the URDF joint origin).
+    pub fn origin(&self) -> Isometry3<f64> {
+        let rotation = UnitQuaternion::from_matrix(&self.origin_rotation);
+        Isometry3::from_parts(self.origin_translation.into(), rotation)
+    }
+
+    /// Pose of link i's frame in the previous link's frame at joint angle q.
+    pub fn pose(&self, q: f64) -> Isometry3<f64> {
+        self.origin()
+            * UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(self.axis), q)
+    }
+
     /// The joint's rotation as seen from the previous link frame, R_o R(a, q), from
     /// Rodrigues' formula R(a, q) = I cos q + [a]× sin q + a aᵀ (1 − cos q): three
     /// constant matrices combined with cos q and sin q, so that no dual-number matrix

@@ -18,7 +18,6 @@ use std::path::PathBuf;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
-use super::chain::Link;
 use super::description::{Description, Shape, Visual};
 
 /// Which MuJoCo model.
@@ -145,14 +144,14 @@ pub fn generate(d: &Description, variant: Variant) -> String {
             // The rotors hang from the world, drawn below the arm under each joint at q = 0.
             let mut pose = Isometry3::identity();
             for (i, link) in d.links.iter().enumerate() {
-                pose *= joint_frame(link);
+                pose *= link.origin();
                 let at = pose.translation.vector
                     - Vector3::new(0.0, 0.0, 0.06 + ROTOR_LENGTH * i as f64);
                 rotor(w, 2, d, i, &Isometry3::from_parts(at.into(), pose.rotation));
             }
         }
         // Rotor 1 sits on the fixed base: the same as in the Spong model.
-        Variant::Complete => rotor(w, 2, d, 0, &joint_frame(&d.links[0])),
+        Variant::Complete => rotor(w, 2, d, 0, &d.links[0].origin()),
     }
     link_body(w, d, variant, 0);
     let _ = writeln!(w, "  </worldbody>");
@@ -196,12 +195,6 @@ fn file_name(path: &std::path::Path) -> String {
         .unwrap_or_default()
 }
 
-/// Joint i's frame in the previous link's frame.
-fn joint_frame(link: &Link) -> Isometry3<f64> {
-    let rotation = UnitQuaternion::from_matrix(&link.origin_rotation);
-    Isometry3::from_parts(link.origin_translation.into(), rotation)
-}
-
 fn indent(level: usize) -> String {
     "  ".repeat(level)
 }
@@ -225,7 +218,7 @@ fn link_body(w: &mut String, d: &Description, variant: Variant, i: usize) {
     let link = &d.links[i];
     let level = 2 + i;
     let pad = indent(level);
-    let frame = joint_frame(link);
+    let frame = link.origin();
     let _ = writeln!(
         w,
         "{pad}<body name=\"{}\" {}>",
@@ -256,7 +249,7 @@ fn link_body(w: &mut String, d: &Description, variant: Variant, i: usize) {
     }
     if i + 1 < d.links.len() {
         if variant == Variant::Complete {
-            rotor(w, level + 1, d, i + 1, &joint_frame(&d.links[i + 1]));
+            rotor(w, level + 1, d, i + 1, &d.links[i + 1].origin());
         }
         link_body(w, d, variant, i + 1);
     }

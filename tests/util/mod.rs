@@ -80,6 +80,7 @@ pub fn continuous<const N: usize>(
         limits: Limits::default(),
         effects: Vec::new(),
         seed: 1,
+        stop: Default::default(),
     }
 }
 

@@ -1,0 +1,101 @@
+//! Cost of the MCAP recording: a 10 s run at 1 kHz of (28) on the default arm, with and
+//! without the recorder, and the bytes it writes per simulated second.
+
+use std::hint::black_box;
+use std::path::Path;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use flexjoint::control::{ControllerKind, Gains};
+use flexjoint::engine::continuous::Integrator;
+use flexjoint::experiment::{Limits, Mode, Scenario, Timing, run};
+use flexjoint::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
+use flexjoint::log::scene::Scene;
+use flexjoint::reference::Reference;
+use flexjoint::robot::{Description, Plane};
+
+fn setup() -> (Description, Scenario<2>) {
+    let description =
+        Description::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/arm2.toml")).unwrap();
+    let plant = description
+        .robot::<2>(Plane::Horizontal, &[400.0, 450.0])
+        .unwrap();
+    let gains = Gains::new(&plant, &description.gains).unwrap();
+    let reference = Reference::paper();
+    let scenario = Scenario {
+        start: Scenario::paper_start(&plant, &reference),
+        model: plant.clone(),
+        plant,
+        gains,
+        reference,
+        controller: ControllerKind::Passivity,
+        duration: 10.0,
+        timing: Timing {
+            mode: Mode::Sampled,
+            rate: 1000.0,
+            max_dt: 1e-3,
+            integrator: Integrator::default(),
+        },
+        limits: Limits::default(),
+        effects: Vec::new(),
+        seed: 1,
+        stop: Default::default(),
+    };
+    (description, scenario)
+}
+
+fn record(description: &Description, scenario: &Scenario<2>, path: &Path) {
+    let log = McapLog::create(path, description, &Provenance::default()).unwrap();
+    let scene = Scene::new(description);
+    let info = RunInfo {
+        name: "passivity/B".into(),
+        metadata: Default::default(),
+        effects: ("analytic".into(), vec![]),
+        noise: false,
+    };
+    let mut recorder = RunLog::<2>::new(&log, &scene, info).unwrap();
+    black_box(run(scenario, &mut recorder).unwrap());
+    recorder.finish(&[]).unwrap();
+    log.finish().unwrap();
+}
+
+fn logging(c: &mut Criterion) {
+    let (description, scenario) = setup();
+    let path = std::env::temp_dir().join("flexjoint-bench.mcap");
+    record(&description, &scenario, &path);
+    let bytes = std::fs::metadata(&path).unwrap().len();
+    println!(
+        "MCAP of one 10 s run at 1 kHz: {bytes} bytes, {:.0} bytes per simulated second",
+        bytes as f64 / 10.0
+    );
+
+    // The machine's speed drifts between criterion's groups: measure the ratio on
+    // interleaved pairs too.
+    let mut ratios: Vec<f64> = (0..9)
+        .map(|_| {
+            let start = std::time::Instant::now();
+            black_box(run(&scenario, &mut ()).unwrap());
+            let plain = start.elapsed().as_secs_f64();
+            let start = std::time::Instant::now();
+            record(&description, &scenario, &path);
+            start.elapsed().as_secs_f64() / plain
+        })
+        .collect();
+    ratios.sort_by(f64::total_cmp);
+    println!(
+        "with MCAP / without, median of 9 interleaved pairs: {:.3}",
+        ratios[4]
+    );
+
+    let mut group = c.benchmark_group("run_10s_1kHz_passivity");
+    group.sample_size(10);
+    group.bench_function("without_recording", |b| {
+        b.iter(|| black_box(run(&scenario, &mut ()).unwrap()))
+    });
+    group.bench_function("with_mcap", |b| {
+        b.iter(|| record(&description, &scenario, &path))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, logging);
+criterion_main!(benches);

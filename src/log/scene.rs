@@ -1,0 +1,226 @@
+//! The 3D view of a run for Foxglove: each engine's arm as a tree of frames
+//! (foxglove.FrameTransforms) and the geometry attached to them (foxglove.SceneUpdate),
+//! drawn side by side.
+//!
+//! Frames of one arm, under `world`: `<prefix>/base`, then `<prefix>/<link>` per link
+//! (its joint angle q1,i) and `<prefix>/<joint>_rotor` per rotor, drawn at its joint on
+//! the previous link and turned by the motor angle q2,i, so that the joint deflection
+//! q2 − q1 shows as the offset between a rotor's stripe and its link.
+
+use foxglove::messages::{
+    Color, CubePrimitive, CylinderPrimitive, FrameTransform, Pose, Quaternion, SceneEntity,
+    SpherePrimitive, TextPrimitive, Timestamp, Vector3,
+};
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion};
+
+use crate::robot::State;
+use crate::robot::chain::Link;
+use crate::robot::description::{Description, Shape, Visual};
+
+/// Where a rotor drum is drawn below its joint, along the joint axis, m.
+const ROTOR_DROP: f64 = 0.045;
+/// Drum radius and length, m.
+const ROTOR_RADIUS: f64 = 0.025;
+const ROTOR_LENGTH: f64 = 0.03;
+
+/// One engine's arm in the 3D view.
+#[derive(Clone, Debug)]
+pub struct Arm {
+    /// Frame prefix, e.g. `passivity/B/mujoco`.
+    pub prefix: String,
+    /// Label drawn above the base.
+    pub label: String,
+    /// Where its base sits in the world, m.
+    pub offset: nalgebra::Vector3<f64>,
+    /// Opacity of its geometry.
+    pub alpha: f64,
+}
+
+/// The links and visuals of the robot, shared by every arm drawn.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    links: Vec<Link>,
+    visuals: Vec<Vec<Visual>>,
+    base_visuals: Vec<Visual>,
+}
+
+impl Scene {
+    /// The scene of a robot description.
+    pub fn new(d: &Description) -> Scene {
+        Scene {
+            links: d.links.clone(),
+            visuals: d.visuals.clone(),
+            base_visuals: d.base_visuals.clone(),
+        }
+    }
+
+    fn parent(&self, arm: &Arm, i: usize) -> String {
+        match i {
+            0 => format!("{}/base", arm.prefix),
+            _ => format!("{}/{}", arm.prefix, self.links[i - 1].name),
+        }
+    }
+
+    /// The frames of `arm` at state `x`, stamped with `stamp`.
+    pub fn transforms<const N: usize>(
+        &self,
+        arm: &Arm,
+        x: &State<N>,
+        stamp: Timestamp,
+    ) -> Vec<FrameTransform> {
+        let frame = |parent: String, child: String, pose: Isometry3<f64>| FrameTransform {
+            timestamp: Some(stamp),
+            parent_frame_id: parent,
+            child_frame_id: child,
+            translation: Some(vector(&pose.translation.vector)),
+            rotation: Some(quaternion(&pose.rotation)),
+        };
+        let mut out = vec![frame(
+            "world".into(),
+            format!("{}/base", arm.prefix),
+            Isometry3::from_parts(arm.offset.into(), UnitQuaternion::identity()),
+        )];
+        for (i, link) in self.links.iter().enumerate() {
+            out.push(frame(
+                self.parent(arm, i),
+                format!("{}/{}", arm.prefix, link.name),
+                link.pose(x.q1[i]),
+            ));
+            let axis = Unit::new_normalize(link.axis);
+            let drop = Translation3::from(axis.into_inner() * -ROTOR_DROP);
+            let rotor = link.origin() * drop * UnitQuaternion::from_axis_angle(&axis, x.q2[i]);
+            out.push(frame(
+                self.parent(arm, i),
+                format!("{}/{}_rotor", arm.prefix, link.joint),
+                rotor,
+            ));
+        }
+        out
+    }
+
+    /// The geometry of `arm`, one entity per frame, locked to its frame.
+    pub fn entities(&self, arm: &Arm, stamp: Timestamp) -> Vec<SceneEntity> {
+        let entity = |frame: String, shapes: &[Visual]| {
+            let mut e = SceneEntity {
+                timestamp: Some(stamp),
+                frame_id: frame.clone(),
+                id: frame,
+                frame_locked: true,
+                ..Default::default()
+            };
+            for v in shapes {
+                add_shape(&mut e, v, arm.alpha);
+            }
+            e
+        };
+        let mut base = entity(format!("{}/base", arm.prefix), &self.base_visuals);
+        base.texts.push(TextPrimitive {
+            pose: Some(Pose {
+                position: Some(Vector3 {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.15,
+                }),
+                orientation: Some(quaternion(&UnitQuaternion::identity())),
+            }),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: Some(Color {
+                r: 0.1,
+                g: 0.1,
+                b: 0.1,
+                a: 1.0,
+            }),
+            text: arm.label.clone(),
+        });
+        let mut out = vec![base];
+        for (i, link) in self.links.iter().enumerate() {
+            out.push(entity(
+                format!("{}/{}", arm.prefix, link.name),
+                &self.visuals[i],
+            ));
+            let along = UnitQuaternion::rotation_between(&nalgebra::Vector3::z(), &link.axis)
+                .unwrap_or_else(UnitQuaternion::identity);
+            let drum = Visual {
+                origin: Isometry3::from_parts(nalgebra::Vector3::zeros().into(), along),
+                shape: Shape::Cylinder {
+                    radius: ROTOR_RADIUS,
+                    length: ROTOR_LENGTH,
+                },
+                rgba: [0.25, 0.25, 0.28, 1.0],
+            };
+            let stripe = Visual {
+                origin: Isometry3::from_parts(
+                    (along * nalgebra::Vector3::new(ROTOR_RADIUS * 0.6, 0.0, 0.0)).into(),
+                    along,
+                ),
+                shape: Shape::Box([ROTOR_RADIUS * 0.8, 0.006, ROTOR_LENGTH * 1.05]),
+                rgba: [0.95, 0.8, 0.1, 1.0],
+            };
+            out.push(entity(
+                format!("{}/{}_rotor", arm.prefix, link.joint),
+                &[drum, stripe],
+            ));
+        }
+        out
+    }
+}
+
+fn vector(v: &nalgebra::Vector3<f64>) -> Vector3 {
+    Vector3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+fn quaternion(q: &UnitQuaternion<f64>) -> Quaternion {
+    Quaternion {
+        x: q.i,
+        y: q.j,
+        z: q.k,
+        w: q.w,
+    }
+}
+
+fn add_shape(e: &mut SceneEntity, v: &Visual, alpha: f64) {
+    let pose = Some(Pose {
+        position: Some(vector(&v.origin.translation.vector)),
+        orientation: Some(quaternion(&v.origin.rotation)),
+    });
+    let [r, g, b, a] = v.rgba;
+    let color = Some(Color {
+        r,
+        g,
+        b,
+        a: a * alpha,
+    });
+    match v.shape {
+        Shape::Box([x, y, z]) => e.cubes.push(CubePrimitive {
+            pose,
+            size: Some(Vector3 { x, y, z }),
+            color,
+        }),
+        Shape::Cylinder { radius, length } => e.cylinders.push(CylinderPrimitive {
+            pose,
+            size: Some(Vector3 {
+                x: 2.0 * radius,
+                y: 2.0 * radius,
+                z: length,
+            }),
+            bottom_scale: 1.0,
+            top_scale: 1.0,
+            color,
+        }),
+        Shape::Sphere(radius) => e.spheres.push(SpherePrimitive {
+            pose,
+            size: Some(Vector3 {
+                x: 2.0 * radius,
+                y: 2.0 * radius,
+                z: 2.0 * radius,
+            }),
+            color,
+        }),
+    }
+}
