@@ -156,6 +156,15 @@ struct RunArgs {
     /// Seed of the measurement noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Relative error of every controller's link parameters (masses and inertias times
+    /// 1 + E in its model; the plant keeps the true ones), e.g. 0.5 or -0.5.
+    #[arg(
+        long,
+        value_name = "E",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    parameter_error: f64,
     /// Output format of the summary.
     #[arg(long, value_enum, default_value_t = FormatArg::Table)]
     format: FormatArg,
@@ -265,6 +274,12 @@ impl RunArgs {
         positive("--dt", self.dt)?;
         positive("--rtol", self.rtol)?;
         positive("--atol", self.atol)?;
+        if !(self.parameter_error > -1.0 && self.parameter_error.is_finite()) {
+            bail!(
+                "--parameter-error must be above -1 (the model's masses stay positive), got {}",
+                self.parameter_error
+            );
+        }
         let description = Description::load(&self.model)?;
         let controllers = parse_controllers(&self.controller)?;
         let stiffness_sets = if self.stiffness.is_empty() {
@@ -317,6 +332,7 @@ impl RunArgs {
             },
             effects,
             seed: self.seed,
+            parameter_error: self.parameter_error,
             controllers,
             stiffness_sets,
             plane: match self.plane {

@@ -64,6 +64,9 @@ pub struct Request {
     pub effects: Vec<Effect>,
     /// Seed of the measurement noise.
     pub seed: u64,
+    /// Relative error of the controllers' link parameters: their model has every link's
+    /// mass and inertia times 1 + this (the plant keeps the true ones). 0 = exact.
+    pub parameter_error: f64,
     /// Where to write the time series of each run as CSV (one controller only).
     pub csv: Option<PathBuf>,
     /// Where to write the MCAP recording of the campaign.
@@ -154,7 +157,7 @@ impl Request {
         };
         Ok(Scenario {
             start: Scenario::paper_start(&plant, &reference),
-            model: plant.clone(),
+            model: plant.with_link_scale(1.0 + self.parameter_error),
             plant,
             gains,
             reference,
@@ -199,6 +202,7 @@ impl Request {
             ),
             ("duration_s", self.duration.to_string()),
             ("seed", self.seed.to_string()),
+            ("parameter_error", self.parameter_error.to_string()),
             (
                 "effects",
                 list(self.effects.iter().map(Effect::label).collect()),

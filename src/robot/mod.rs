@@ -179,6 +179,17 @@ impl<const N: usize> FlexibleJointRobot<N> {
         }
     }
 
+    /// The same robot with every link's mass and inertia tensor multiplied by `factor`
+    /// (centres of mass, rotors and springs unchanged): a controller's wrong model.
+    pub fn with_link_scale(&self, factor: f64) -> FlexibleJointRobot<N> {
+        let mut robot = self.clone();
+        for link in robot.chain.links.iter_mut() {
+            link.mass *= factor;
+            link.inertia *= factor;
+        }
+        robot
+    }
+
     /// The rigid robot this one tends to as K → ∞: links and rotors locked together.
     pub fn rigid(&self) -> RigidRobot<N> {
         RigidRobot {
