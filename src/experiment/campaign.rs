@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::record::Tee;
+use super::record::{Tee, Trace};
 use super::{
     ForDof, Limits, Mode, Outcome, RecordError, Recorder, Scenario, Stop, Timing, dispatch, run,
 };
@@ -71,6 +71,8 @@ pub struct Request {
     pub csv: Option<PathBuf>,
     /// Where to write the MCAP recording of the campaign.
     pub mcap: Option<PathBuf>,
+    /// Keep each run's samples in its row ([`Row::trace`]), for figures.
+    pub traces: bool,
     /// A request to stop early (signals), shared by the runs.
     pub stop: Stop,
     /// What the recording's `flexjoint` metadata says about the command (its line,
@@ -145,11 +147,14 @@ impl Request {
             .collect()
     }
 
-    /// The scenario of one run with `N` joints.
-    fn scenario<const N: usize>(&self, spec: &RunSpec) -> Result<Scenario<N>, ModelError> {
-        let plant = self
-            .description
-            .robot::<N>(self.plane, &spec.stiffness.stiffness)?;
+    /// The scenario of `controller` at `stiffness` with `N` joints, as this request runs
+    /// it: arm.md's start, the request's reference, timing, effects and parameter error.
+    pub fn scenario<const N: usize>(
+        &self,
+        controller: ControllerKind,
+        stiffness: &StiffnessSet,
+    ) -> Result<Scenario<N>, ModelError> {
+        let plant = self.description.robot::<N>(self.plane, &stiffness.stiffness)?;
         let gains = Gains::new(&plant, &self.description.gains)?;
         let reference = match self.reference {
             ReferenceKind::Sinusoid => Reference::paper(),
@@ -161,7 +166,7 @@ impl Request {
             plant,
             gains,
             reference,
-            controller: spec.controller,
+            controller,
             duration: self.duration,
             timing: self.timing,
             limits: Limits::default(),
@@ -196,9 +201,10 @@ impl Request {
             (
                 "integrator",
                 format!(
-                    "dop853 rtol={} atol={}",
-                    t.integrator.rtol, t.integrator.atol
-                ),
+                    "{:?} rtol={} atol={}",
+                    t.integrator.method, t.integrator.rtol, t.integrator.atol
+                )
+                .to_lowercase(),
             ),
             ("duration_s", self.duration.to_string()),
             ("seed", self.seed.to_string()),
@@ -339,7 +345,7 @@ impl ForDof for Execute<'_> {
                 // Stopped before this run began: nothing to report.
                 return Ok(Vec::new());
             }
-            let scenario = request.scenario::<N>(spec)?;
+            let scenario = request.scenario::<N>(spec.controller, &spec.stiffness)?;
             let streams = request.streams(spec.controller);
             let mut csv = match &request.csv {
                 Some(path) => streams
@@ -363,14 +369,25 @@ impl ForDof for Execute<'_> {
                 Some(log) => Some(RunLog::new(log, &scene, request.run_info(spec, &scenario))?),
                 None => None,
             };
+            let mut traces: Vec<Trace> = match request.traces {
+                true => streams.iter().map(|&engine| Trace::new(engine)).collect(),
+                false => Vec::new(),
+            };
             let mut recorders: Vec<&mut dyn Recorder<N>> =
                 csv.iter_mut().map(|c| c as &mut dyn Recorder<N>).collect();
+            recorders.extend(traces.iter_mut().map(|t| t as &mut dyn Recorder<N>));
             if let Some(m) = mcap.as_mut() {
                 recorders.push(m);
             }
             let rows = request.run_one::<N>(spec, &scenario, &mut Tee(recorders));
             csv.into_iter().try_for_each(CsvRecorder::finish)?;
-            let rows = rows?;
+            let rows: Vec<Row> = rows?
+                .into_iter()
+                .map(|row| {
+                    let trace = traces.iter().position(|t| t.engine == row.engine);
+                    Row { trace: trace.map(|i| traces.swap_remove(i)), ..row }
+                })
+                .collect();
             if let Some(m) = mcap {
                 m.finish(&rows)?;
             }

@@ -29,9 +29,46 @@ pub struct Metrics {
     pub torque_variation_per_joint: Vec<f64>,
     /// max over time of |u_i| per joint, N·m.
     pub peak_torque_per_joint: Vec<f64>,
+    /// ∫ |u_hp|² dt, N²·m²·s: the energy of u above [`HIGH_PASS_HZ`] (u through a
+    /// second-order Butterworth high-pass, summed over joints) — how "relay-like" a law is.
+    pub high_frequency_energy: f64,
     /// max_t |V(t) − V(0) − ∫₀ᵗ V̇_formula| / max(V(0), 1e-12): how well the stated
     /// Lyapunov derivative holds (continuous mode only).
     pub lyapunov_residual: Option<f64>,
+}
+
+/// Corner frequency of the high-pass filter of [`Metrics::high_frequency_energy`], Hz: an
+/// order of magnitude above the reference (≤ 0.24 Hz) and the tracking loops (≤ 1 Hz).
+pub const HIGH_PASS_HZ: f64 = 5.0;
+
+/// A second-order Butterworth high-pass on a uniform grid (bilinear transform with
+/// prewarping), one per joint, started at rest on its first input.
+#[derive(Clone, Copy, Debug)]
+struct HighPass<const N: usize> {
+    b: [f64; 3],
+    a: [f64; 2],
+    x: [SVector<f64, N>; 2],
+    y: [SVector<f64, N>; 2],
+}
+
+impl<const N: usize> HighPass<N> {
+    fn new(period: f64, first: SVector<f64, N>) -> HighPass<N> {
+        let k = (std::f64::consts::PI * HIGH_PASS_HZ * period).tan();
+        let norm = 1.0 / (1.0 + std::f64::consts::SQRT_2 * k + k * k);
+        HighPass {
+            b: [norm, -2.0 * norm, norm],
+            a: [2.0 * (k * k - 1.0) * norm, (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm],
+            x: [first; 2],
+            y: [SVector::zeros(); 2],
+        }
+    }
+
+    fn filter(&mut self, x: SVector<f64, N>) -> SVector<f64, N> {
+        let y = x * self.b[0] + self.x[0] * self.b[1] + self.x[1] * self.b[2] - self.y[0] * self.a[0] - self.y[1] * self.a[1];
+        self.x = [x, self.x[0]];
+        self.y = [y, self.y[0]];
+        y
+    }
 }
 
 /// Accumulates [`Metrics`] from one engine's samples.
@@ -45,7 +82,9 @@ pub struct MetricsRecorder<const N: usize> {
     sum_torque2: f64,
     peak: SVector<f64, N>,
     variation: SVector<f64, N>,
-    last_u: Option<SVector<f64, N>>,
+    last_u: Option<(f64, SVector<f64, N>)>,
+    high_pass: Option<HighPass<N>>,
+    high_frequency_energy: f64,
     lyapunov_start: Option<f64>,
     lyapunov_residual: Option<f64>,
 }
@@ -62,6 +101,8 @@ impl<const N: usize> Default for MetricsRecorder<N> {
             peak: SVector::zeros(),
             variation: SVector::zeros(),
             last_u: None,
+            high_pass: None,
+            high_frequency_energy: 0.0,
             lyapunov_start: None,
             lyapunov_residual: None,
         }
@@ -83,6 +124,7 @@ impl<const N: usize> MetricsRecorder<N> {
             torque_variation: self.variation.sum(),
             torque_variation_per_joint: self.variation.iter().copied().collect(),
             peak_torque_per_joint: self.peak.iter().copied().collect(),
+            high_frequency_energy: self.high_frequency_energy,
             lyapunov_residual: self.lyapunov_residual,
         }
     }
@@ -99,10 +141,13 @@ impl<const N: usize> Recorder<N> for MetricsRecorder<N> {
         self.max_error = self.max_error.max(error);
         self.sum_torque2 += u.norm_squared();
         self.peak = self.peak.zip_map(&u, |p, v| p.max(v.abs()));
-        if let Some(last) = self.last_u {
-            self.variation += (u - last).abs();
+        if let Some((t0, u0)) = self.last_u {
+            self.variation += (u - u0).abs();
+            let period = s.t - t0;
+            let filter = self.high_pass.get_or_insert_with(|| HighPass::new(period, u0));
+            self.high_frequency_energy += filter.filter(u).norm_squared() * period;
         }
-        self.last_u = Some(u);
+        self.last_u = Some((s.t, u));
         if let Some(w) = s.lyapunov_integral {
             let v = s.output.signals.lyapunov;
             let v0 = *self.lyapunov_start.get_or_insert(v);

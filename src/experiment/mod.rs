@@ -20,8 +20,8 @@ use crate::engine::{Engine, Rk4Engine};
 use crate::reference::Reference;
 use crate::robot::{FlexibleJointRobot, State};
 pub use metrics::{Metrics, MetricsRecorder};
-pub use record::{Difference, RecordError, Recorder, Sample};
-pub use runner::{Differences, run_continuous, run_lockstep, run_sampled};
+pub use record::{Difference, RecordError, Recorder, Sample, Trace};
+pub use runner::{Differences, fastest_rate, run_continuous, run_lockstep, run_sampled};
 
 /// How the controller meets the plant.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]
@@ -60,6 +60,12 @@ pub struct Timing {
 }
 
 impl Timing {
+    /// arm.md's timing in `mode`: control (or output) rate 1 kHz, RK4 steps of at most
+    /// 1 ms, the default adaptive integrator.
+    pub fn paper(mode: Mode) -> Timing {
+        Timing { mode, rate: 1000.0, max_dt: 1e-3, integrator: Integrator::default() }
+    }
+
     /// Control period, s.
     pub fn period(&self) -> f64 {
         1.0 / self.rate

@@ -106,3 +106,54 @@ impl<const N: usize> Recorder<N> for Tee<'_, N> {
             .try_for_each(|r| r.record_difference(difference))
     }
 }
+
+/// One engine's samples kept in memory, for figures and for comparing runs: time, and
+/// per joint the commanded torque, the link angle and its reference.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trace {
+    /// The engine whose samples are kept; the others' are ignored.
+    pub engine: &'static str,
+    /// Sample times, s.
+    pub t: Vec<f64>,
+    /// `u[i][k]`: commanded torque of joint i at t_k, N·m.
+    pub u: Vec<Vec<f64>>,
+    /// `q1[i][k]`: link angle, rad.
+    pub q1: Vec<Vec<f64>>,
+    /// `q1d[i][k]`: desired link angle, rad.
+    pub q1d: Vec<Vec<f64>>,
+}
+
+impl Trace {
+    /// An empty trace of `engine`'s samples.
+    pub fn new(engine: &'static str) -> Trace {
+        Trace { engine, ..Trace::default() }
+    }
+
+    /// (t, series[joint]) points, for a chart.
+    pub fn points(&self, series: &[Vec<f64>], joint: usize) -> Vec<(f64, f64)> {
+        self.t.iter().copied().zip(series[joint].iter().copied()).collect()
+    }
+
+    /// Tracking error q̃1 = q1 − q1d of a joint, rad.
+    pub fn tracking_error(&self, joint: usize) -> Vec<f64> {
+        self.q1[joint].iter().zip(&self.q1d[joint]).map(|(q, d)| q - d).collect()
+    }
+}
+
+impl<const N: usize> Recorder<N> for Trace {
+    fn record(&mut self, s: &Sample<N>) -> Result<(), RecordError> {
+        if s.engine != self.engine {
+            return Ok(());
+        }
+        if self.u.is_empty() {
+            (self.u, self.q1, self.q1d) = (vec![Vec::new(); N], vec![Vec::new(); N], vec![Vec::new(); N]);
+        }
+        self.t.push(s.t);
+        for i in 0..N {
+            self.u[i].push(s.output.u[i]);
+            self.q1[i].push(s.state.q1[i]);
+            self.q1d[i].push(s.reference.position()[i]);
+        }
+        Ok(())
+    }
+}

@@ -237,19 +237,50 @@ pub fn run_lockstep<const N: usize>(
     Ok((streams[0].outcome(), streams[1].outcome(), differences))
 }
 
+/// The continuous-time closed loop of a scenario, handed to `f`: the plant the law acts
+/// on (the rigid model for the rigid baseline), the law built on the scenario's model,
+/// the start in that plant's coordinates, and the engine's name.
+fn with_closed_loop<const N: usize, R>(
+    scenario: &Scenario<N>,
+    f: impl FnOnce(&dyn Plant<N>, &dyn Controller<N>, State<N>, &'static str) -> R,
+) -> R {
+    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    if scenario.controller.is_rigid() {
+        let start = super::rigid_start(&scenario.start);
+        f(&scenario.plant.rigid(), controller.as_ref(), start, "rigid")
+    } else {
+        f(&scenario.plant, controller.as_ref(), scenario.start, "analytic")
+    }
+}
+
+/// The spectral radius of the closed loop's Jacobian at the start, 1/s: its fastest
+/// rate, which bounds an explicit integrator's step to about 3.3 over it.
+pub fn fastest_rate<const N: usize>(scenario: &Scenario<N>) -> f64 {
+    with_closed_loop(scenario, |plant, controller, start, _| {
+        let mut z0 = vec![0.0; controller.state_len()];
+        controller.initial_state(&mut z0);
+        continuous::spectral_radius(plant, controller, &scenario.reference, 0.0, &start, &z0)
+    })
+}
+
 /// Continuous-time run: the controller inside the ODE, samples on the control grid.
 pub fn run_continuous<const N: usize>(
     scenario: &Scenario<N>,
     recorder: &mut dyn Recorder<N>,
 ) -> Result<Outcome, RecordError> {
-    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
-    let rigid = scenario.plant.rigid();
-    let (plant, start, engine): (&dyn Plant<N>, State<N>, &'static str) =
-        if scenario.controller.is_rigid() {
-            (&rigid, super::rigid_start(&scenario.start), "rigid")
-        } else {
-            (&scenario.plant, scenario.start, "analytic")
-        };
+    with_closed_loop(scenario, |plant, controller, start, engine| {
+        integrate_loop(scenario, plant, controller, start, engine, recorder)
+    })
+}
+
+fn integrate_loop<const N: usize>(
+    scenario: &Scenario<N>,
+    plant: &dyn Plant<N>,
+    controller: &dyn Controller<N>,
+    start: State<N>,
+    engine: &'static str,
+    recorder: &mut dyn Recorder<N>,
+) -> Result<Outcome, RecordError> {
     let mut z0 = vec![0.0; controller.state_len()];
     controller.initial_state(&mut z0);
     let mut z_dot = z0.clone();
@@ -305,7 +336,7 @@ pub fn run_continuous<const N: usize>(
     };
     let ending = continuous::integrate(
         plant,
-        controller.as_ref(),
+        controller,
         &scenario.reference,
         &start,
         &z0,

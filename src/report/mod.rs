@@ -1,9 +1,12 @@
 //! Results as people read them: one row per run, printed as a table or as JSON.
 
+pub mod figures;
+pub mod tables;
+
 use serde::Serialize;
 
 use crate::control::ControllerKind;
-use crate::experiment::{Differences, Metrics, Outcome, Timing};
+use crate::experiment::{Differences, Metrics, Outcome, Timing, Trace};
 use crate::robot::Plane;
 use crate::robot::description::StiffnessSet;
 
@@ -57,6 +60,9 @@ pub struct Row {
     pub max_tracking_difference: Option<f64>,
     /// All measures.
     pub metrics: Metrics,
+    /// The run's samples, when the campaign was asked to keep them (not in JSON).
+    #[serde(skip)]
+    pub trace: Option<Trace>,
 }
 
 impl Row {
@@ -97,6 +103,7 @@ impl Row {
             max_torque_difference: None,
             max_tracking_difference: None,
             metrics: m,
+            trace: None,
         }
     }
 
