@@ -4,18 +4,20 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize};
+use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use flexjoint::control::ControllerKind;
 use flexjoint::effects::Effect;
-use flexjoint::engine::continuous::Integrator;
+use flexjoint::engine::continuous::{Integrator, Method};
 use flexjoint::experiment::campaign::{self, Engines, ReferenceKind, Request};
 use flexjoint::experiment::{Mode, Stop, Timing};
 use flexjoint::report;
 use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, Plane};
+use flexjoint::study::{self, Setup};
 
 /// Validation harness for flexible-joint robot controllers (Brogliato, Ortega & Lozano 1995).
 ///
@@ -33,9 +35,118 @@ pub struct Cli {
 enum Command {
     /// Run controllers on an engine and print a summary per run.
     Run(RunArgs),
+    /// Reproduce Section 5 (Figs 4 and 5, metrics, MCAP) and the continuity sweep in K.
+    Paper(PaperArgs),
+    /// Noise sensitivity: torque roughness against noise on the measured state.
+    Noise(NoiseArgs),
+    /// Robustness matrix: every law against every unmodelled effect, on MuJoCo.
+    Robustness(RobustnessArgs),
+    /// Sampled-data control: the lowest zero-order-hold rate at which each law converges.
+    Sampling(SamplingArgs),
     /// Model files derived from a robot description.
     #[command(subcommand)]
     Model(ModelCommand),
+}
+
+#[derive(Debug, Clone, Args)]
+struct StudyArgs {
+    /// Robot description: a TOML file beside its URDF.
+    #[arg(long, value_name = "TOML", default_value = "models/arm2.toml")]
+    model: PathBuf,
+    /// Plane of motion.
+    #[arg(long, value_enum, default_value_t = PlaneArg::Horizontal)]
+    plane: PlaneArg,
+    /// Output folder [default: logs/<study>].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct PaperArgs {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Values of k in the continuity sweep K = k·K₀ (0: no sweep).
+    #[arg(long, default_value_t = 31)]
+    points: usize,
+    /// Largest k of the sweep.
+    #[arg(long, default_value_t = 1e5)]
+    k_max: f64,
+    /// Integrator steps per run of the sweep; a stiff run's horizon ends where they run out.
+    #[arg(long, default_value_t = 2000)]
+    step_budget: usize,
+    /// Write no MCAP recording.
+    #[arg(long)]
+    no_mcap: bool,
+    /// Also write the golden metrics of the regression tests here.
+    #[arg(long, value_name = "PATH", num_args = 0..=1, default_missing_value = "tests/golden/paper-metrics.json")]
+    golden: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct NoiseArgs {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Noise levels σ on the measured angles, rad (0 = the reference run).
+    #[arg(long, value_delimiter = ',', default_value = "0,1e-6,1e-5,1e-4,1e-3")]
+    levels: Vec<f64>,
+    /// Control rate, Hz.
+    #[arg(long, default_value_t = 1000.0)]
+    rate: f64,
+    /// Simulated time per run, s.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Law(s): all, or comma-separated names.
+    #[arg(long, value_name = "NAME|all", default_value = "all")]
+    controller: String,
+}
+
+#[derive(Debug, Clone, Args)]
+struct RobustnessArgs {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Effects, one column each: comma-separated NAME[=VALUE] (see `run --effect`), or all
+    /// at their default strengths.
+    #[arg(long, value_name = "NAME[=VALUE],…|all", default_value = "all")]
+    effects: String,
+    /// Relative error of the controllers' link parameters for its own column (0: none).
+    #[arg(long, value_name = "E", default_value_t = 0.2, allow_negative_numbers = true)]
+    parameter_error: f64,
+    /// Control rate, Hz.
+    #[arg(long, default_value_t = 1000.0)]
+    rate: f64,
+    /// Simulated time per run, s.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// Law(s): all, or comma-separated names.
+    #[arg(long, value_name = "NAME|all", default_value = "all")]
+    controller: String,
+}
+
+#[derive(Debug, Clone, Args)]
+struct SamplingArgs {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Lowest rate searched, Hz.
+    #[arg(long, default_value_t = 100.0)]
+    min_rate: f64,
+    /// Highest rate searched, Hz.
+    #[arg(long, default_value_t = 1e5)]
+    max_rate: f64,
+    /// Bisection steps on log(rate).
+    #[arg(long, default_value_t = 8)]
+    steps: usize,
+    /// Simulated time per run, s.
+    #[arg(long, default_value_t = 5.0)]
+    duration: f64,
+    /// Largest final |q̃1| of a converged run, rad.
+    #[arg(long, default_value_t = 1e-2)]
+    tolerance: f64,
+    /// Law(s): all, or comma-separated names.
+    #[arg(long, value_name = "NAME|all", default_value = "all")]
+    controller: String,
 }
 
 #[derive(Debug, Subcommand)]
@@ -101,6 +212,14 @@ enum ReferenceArg {
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
+enum IntegratorArg {
+    /// Explicit Dormand–Prince 8(5,3).
+    Dop853,
+    /// Implicit Radau IIA of order 5, for the stiff loops of large stiffnesses.
+    Radau5,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
 enum FormatArg {
     /// A table per run.
     Table,
@@ -142,6 +261,9 @@ struct RunArgs {
     /// Desired trajectory.
     #[arg(long, value_enum, default_value_t = ReferenceArg::Sinusoid)]
     reference: ReferenceArg,
+    /// Adaptive method of continuous mode.
+    #[arg(long, value_enum, default_value_t = IntegratorArg::Dop853)]
+    integrator: IntegratorArg,
     /// Relative tolerance of continuous mode.
     #[arg(long, default_value_t = 1e-9)]
     rtol: f64,
@@ -189,8 +311,162 @@ const DIVERGED: u8 = 3;
 pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Some(Command::Run(args)) => run(args),
+        Some(Command::Paper(args)) => paper(args),
+        Some(Command::Noise(args)) => noise(args),
+        Some(Command::Robustness(args)) => robustness(args),
+        Some(Command::Sampling(args)) => sampling(args),
         Some(Command::Model(ModelCommand::Mjcf(args))) => mjcf(args),
         None => run(cli.run),
+    }
+}
+
+impl StudyArgs {
+    fn setup(self, study: &str) -> anyhow::Result<Setup> {
+        let description = Description::load(&self.model)?;
+        Ok(Setup {
+            description,
+            plane: plane(self.plane),
+            out: self.out.unwrap_or_else(|| Path::new("logs").join(study)),
+            progress: true,
+            stop: Stop::new(interruption()?),
+            provenance: [("command".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into(),
+        })
+    }
+}
+
+/// Prints a study's outputs and how long it took; the exit code says whether a signal
+/// stopped it.
+fn finish(setup: &Setup, files: &[PathBuf], started: Instant) -> ExitCode {
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    println!("outputs in {} ({:.1} s)", setup.out.display(), started.elapsed().as_secs_f64());
+    stopped(&setup.stop, "the runs ended early").unwrap_or(ExitCode::SUCCESS)
+}
+
+/// If a signal asked to stop: says so and returns 128 + the signal.
+fn stopped(stop: &Stop, what: &str) -> Option<ExitCode> {
+    let signal = stop.requested()?;
+    let name = if signal == signal_hook::consts::SIGINT as usize { "SIGINT" } else { "SIGTERM" };
+    eprintln!("flexjoint: stopped by {name}; {what}, every output closed and readable");
+    Some(ExitCode::from(128 + signal as u8))
+}
+
+fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    positive("--k-max", args.k_max)?;
+    let setup = args.study.setup("paper")?;
+    let options = study::continuity::Options {
+        points: args.points,
+        k_max: args.k_max,
+        step_budget: args.step_budget,
+        ..Default::default()
+    };
+    // The comparison and the sweep share the cores: the sweep fills them while the
+    // comparison's longest runs finish.
+    let (rows, sweep) = rayon::join(
+        || study::paper::run(&setup, !args.no_mcap),
+        || (args.points > 0).then(|| study::continuity::run(&setup, None, &options)),
+    );
+    let rows = rows?;
+    let mut files = study::paper::write_outputs(&setup, &rows)?;
+    if !args.no_mcap {
+        files.push(setup.file("paper.mcap")?);
+    }
+    print!("{}", study::paper::metrics_table(&rows).markdown());
+    if let Some(path) = &args.golden {
+        study::paper::write_golden(path, &rows)?;
+        files.push(path.clone());
+    }
+    if let Some(sweep) = sweep.transpose()? {
+        files.extend(sweep.write(&setup)?);
+        for fit in sweep.fits().iter().filter(|f| f.measure == "peak |u|" || f.measure == "max ‖u − u_SL‖") {
+            println!(
+                "continuity: {} {}, {:?} start: ∝ k^{}",
+                fit.controller.equation(),
+                fit.measure,
+                fit.start,
+                fit.exponent.map_or("?".into(), |e| format!("{e:.3}"))
+            );
+        }
+    }
+    Ok(finish(&setup, &files, started))
+}
+
+fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    positive("--rate", args.rate)?;
+    positive("--duration", args.duration)?;
+    if let Some(bad) = args.levels.iter().find(|l| !(**l >= 0.0 && l.is_finite())) {
+        bail!("--levels must be non-negative, got {bad}");
+    }
+    let options = study::noise::Options {
+        levels: args.levels,
+        rate: args.rate,
+        duration: args.duration,
+        seed: args.seed,
+        controllers: parse_controllers(&args.controller)?,
+    };
+    let setup = args.study.setup("noise")?;
+    let result = study::noise::run(&setup, &options)?;
+    let files = result.write(&setup)?;
+    Ok(finish(&setup, &files, started))
+}
+
+fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    positive("--rate", args.rate)?;
+    positive("--duration", args.duration)?;
+    if !(args.parameter_error > -1.0 && args.parameter_error.is_finite()) {
+        bail!("--parameter-error must be above -1 (the model's masses stay positive), got {}", args.parameter_error);
+    }
+    let effects = match args.effects.as_str() {
+        "all" => Effect::defaults(),
+        list => list.split(',').map(Effect::parse).collect::<Result<Vec<_>, _>>()?,
+    };
+    let options = study::robustness::Options {
+        effects,
+        parameter_error: (args.parameter_error != 0.0).then_some(args.parameter_error),
+        rate: args.rate,
+        duration: args.duration,
+        controllers: parse_controllers(&args.controller)?,
+    };
+    let setup = args.study.setup("robustness")?;
+    let result = study::robustness::run(&setup, &options)?;
+    let files = result.write(&setup)?;
+    Ok(finish(&setup, &files, started))
+}
+
+fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    positive("--min-rate", args.min_rate)?;
+    positive("--duration", args.duration)?;
+    positive("--tolerance", args.tolerance)?;
+    if !(args.max_rate > args.min_rate && args.max_rate.is_finite()) {
+        bail!("--max-rate must be above --min-rate ({}), got {}", args.min_rate, args.max_rate);
+    }
+    let options = study::sampling::Options {
+        min_rate: args.min_rate,
+        max_rate: args.max_rate,
+        steps: args.steps,
+        duration: args.duration,
+        tolerance: args.tolerance,
+        controllers: parse_controllers(&args.controller)?,
+        ..Default::default()
+    };
+    let setup = args.study.setup("sampling")?;
+    let result = study::sampling::run(&setup, &options)?;
+    for law in &result.laws {
+        println!("{} {} at K = {}: lowest rate {} Hz", law.controller.equation(), law.controller.name(), law.stiffness.name, law.threshold.describe());
+    }
+    let files = result.write(&setup)?;
+    Ok(finish(&setup, &files, started))
+}
+
+fn plane(arg: PlaneArg) -> Plane {
+    match arg {
+        PlaneArg::Horizontal => Plane::Horizontal,
+        PlaneArg::Vertical => Plane::Vertical,
     }
 }
 
@@ -234,17 +510,8 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         FormatArg::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
     }
-    if let Some(signal) = request.stop.requested() {
-        let name = if signal == signal_hook::consts::SIGINT as usize {
-            "SIGINT"
-        } else {
-            "SIGTERM"
-        };
-        eprintln!(
-            "flexjoint: stopped by {name}; {} run(s) reported, every output closed and readable",
-            rows.len()
-        );
-        return Ok(ExitCode::from(128 + signal as u8));
+    if let Some(code) = stopped(&request.stop, &format!("{} run(s) reported", rows.len())) {
+        return Ok(code);
     }
     // A single run (one law at one stiffness, on one engine or two in lockstep) that
     // diverged is a failed command; in a campaign a divergence is a result among others.
@@ -335,10 +602,7 @@ impl RunArgs {
             parameter_error: self.parameter_error,
             controllers,
             stiffness_sets,
-            plane: match self.plane {
-                PlaneArg::Horizontal => Plane::Horizontal,
-                PlaneArg::Vertical => Plane::Vertical,
-            },
+            plane: plane(self.plane),
             reference: match self.reference {
                 ReferenceArg::Sinusoid => ReferenceKind::Sinusoid,
                 ReferenceArg::RestToRest => ReferenceKind::RestToRest,
@@ -352,6 +616,10 @@ impl RunArgs {
                 rate: self.rate,
                 max_dt: self.dt,
                 integrator: Integrator {
+                    method: match self.integrator {
+                        IntegratorArg::Dop853 => Method::Dop853,
+                        IntegratorArg::Radau5 => Method::Radau5,
+                    },
                     rtol: self.rtol,
                     atol: self.atol,
                     ..Integrator::default()
@@ -359,6 +627,7 @@ impl RunArgs {
             },
             csv,
             mcap,
+            traces: false,
             provenance,
             stop,
         })

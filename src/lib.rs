@@ -36,3 +36,4 @@ pub mod reference;
 pub mod report;
 pub mod robot;
 pub mod scalar;
+pub mod study;

@@ -1,0 +1,507 @@
+//! Continuity in K (Section 4.1): K = k·K₀ on a log grid, each law's effort and tracking
+//! against k, and how fast the static passivity law (28) approaches the rigid
+//! Slotine–Li law as K → ∞.
+//!
+//! The loops stiffen with k: the spectral radius ρ of the closed-loop Jacobian grows
+//! like k for (25) and like √k for (26), (27), (28) (spring modes), and Dormand–Prince,
+//! which keeps its accuracy on them, needs steps of about 0.7/ρ (more where the K-sized
+//! terms' rounding noise reaches the error estimate). Each run therefore gets a step
+//! budget, and its horizon ends where the budget runs out (at most 10 s); the output
+//! lists every horizon. Peaks are reached in the first fast transient, which every
+//! horizon covers; variations and high-frequency energies are reported per second of
+//! horizon. (Radau IIA would take longer steps, but it damps the unresolved fast modes
+//! that these measures are about, and fails on (25): see `engine::continuous`.)
+//!
+//! ‖u₂₈ − u_SL‖ compares (28) on the flexible plant with Slotine–Li (Λ = Λ1, B = B1 + B2,
+//! inertia D + J) on the rigid plant, on the same grid, from two starts: the paper's,
+//! which is off the slow manifold by a deflection O(1/K) and excites the fast joint mode
+//! (expected rate K^(−1/2)), and a start on the slow manifold (expected rate 1/K).
+
+use std::path::PathBuf;
+
+use nalgebra::{DMatrix, DVector, SVector};
+
+use super::{Setup, StudyError, log_slope, paper_order, write};
+use crate::control::{Controller, ControllerKind};
+use crate::engine::continuous::MAX_STEPS;
+use crate::experiment::{self, ForDof, Mode, Recorder, Scenario, Timing, Trace, dispatch, fastest_rate};
+use crate::reference::Reference;
+use crate::report::Row;
+use crate::report::figures::{self, Panel, SeriesLabelPosition, Series};
+use crate::report::tables::{Table, sci};
+use crate::robot::description::StiffnessSet;
+use crate::robot::{FlexibleJointRobot, Plant, State};
+
+/// How the sweep is laid out.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// Number of k values, log-spaced from 1 to `k_max`. Default 31.
+    pub points: usize,
+    /// Largest stiffness factor. Default 1e5.
+    pub k_max: f64,
+    /// Most integrator steps per run: where a run uses them up, its horizon ends.
+    /// Default 2000.
+    pub step_budget: usize,
+    /// Longest horizon, s. Default 10 (the paper's runs).
+    pub max_horizon: f64,
+    /// Samples on the output grid of a run whose expected horizon is short (the grid is
+    /// 1 ms otherwise). Default 4000.
+    pub samples: usize,
+    /// Fit the growth exponents over k ≥ this. Default 100 (the asymptotic regime).
+    pub fit_from: f64,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options { points: 31, k_max: 1e5, step_budget: 2000, max_horizon: 10.0, samples: 4000, fit_from: 100.0 }
+    }
+}
+
+/// Steps per unit of 1/ρ that Dormand–Prince takes on these loops (measured: 0.67 for
+/// (25) at K₀, 0.82 for (28) at 316 K₀), to size the output grid.
+const STEP_PER_FASTEST_TIME: f64 = 0.7;
+
+impl Options {
+    /// The stiffness factors k.
+    pub fn factors(&self) -> Vec<f64> {
+        let n = self.points.max(2);
+        (0..n).map(|i| self.k_max.powf(i as f64 / (n - 1) as f64)).collect()
+    }
+
+    /// Expected horizon and output rate for a loop whose fastest rate is `rho`.
+    fn timing(&self, rho: f64) -> (f64, f64) {
+        let horizon = self.max_horizon.min(self.step_budget as f64 * STEP_PER_FASTEST_TIME / rho);
+        let rate = 1000.0f64.max(self.samples as f64 / horizon);
+        (horizon, rate)
+    }
+}
+
+/// Where a run starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Start {
+    /// arm.md's start (links at rest off the reference, springs preloaded).
+    Paper,
+    /// The same links, motors on the slow manifold of the loop: no fast joint mode.
+    SlowManifold,
+}
+
+/// One run of the sweep.
+#[derive(Clone, Debug)]
+pub struct Point {
+    /// The stiffness factor.
+    pub k: f64,
+    /// The law.
+    pub controller: ControllerKind,
+    /// The start.
+    pub start: Start,
+    /// Spectral radius of the closed loop at the start, 1/s.
+    pub fastest_rate: f64,
+    /// Simulated horizon, s: the expected one, or where the step budget ran out.
+    pub horizon: f64,
+    /// Whether the step budget ended the run.
+    pub budget_used: bool,
+    /// The run's row (its measures and status).
+    pub row: Row,
+    /// max over the run of ‖u − u_SL‖∞ against Slotine–Li on the same grid, N·m ((28) only).
+    pub gap_to_rigid: Option<f64>,
+}
+
+impl Point {
+    /// Total variation of u per second of horizon, N·m/s.
+    pub fn variation_rate(&self) -> f64 {
+        self.row.torque_variation / self.horizon
+    }
+
+    /// High-frequency energy of u per second of horizon, N²·m².
+    pub fn high_frequency_rate(&self) -> f64 {
+        self.row.metrics.high_frequency_energy / self.horizon
+    }
+}
+
+/// A fitted growth exponent: measure ∝ k^exponent over k ≥ [`Options::fit_from`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Fit {
+    /// The law.
+    pub controller: ControllerKind,
+    /// The start.
+    pub start: Start,
+    /// What was fitted.
+    pub measure: &'static str,
+    /// The exponent, if at least two points were positive.
+    pub exponent: Option<f64>,
+}
+
+/// The sweep's results.
+#[derive(Clone, Debug)]
+pub struct Continuity {
+    /// K₀.
+    pub base: StiffnessSet,
+    /// The options it ran with.
+    pub options: Options,
+    /// Every run, grouped by k in grid order.
+    pub points: Vec<Point>,
+}
+
+/// One run to make.
+#[derive(Clone, Debug)]
+struct Item {
+    k: f64,
+    controller: ControllerKind,
+    start: Start,
+    rho: f64,
+    horizon: f64,
+    rate: f64,
+    keep: bool,
+}
+
+/// Runs the sweep from `base` (the last of the model's stiffness sets, K = diag(400, 450)
+/// for the default arm, when `None`).
+pub fn run(setup: &Setup, base: Option<StiffnessSet>, options: &Options) -> Result<Continuity, StudyError> {
+    let base = match base {
+        Some(b) => b,
+        None => setup.stiffness_sets().pop().ok_or_else(|| StudyError::Options("the model has no stiffness set".into()))?,
+    };
+    dispatch(setup.description.dof(), Sweep { setup, base, options })
+}
+
+struct Sweep<'a> {
+    setup: &'a Setup,
+    base: StiffnessSet,
+    options: &'a Options,
+}
+
+impl Sweep<'_> {
+    fn set(&self, k: f64) -> StiffnessSet {
+        StiffnessSet { name: format!("k={k:.4e}"), stiffness: self.base.stiffness.iter().map(|s| s * k).collect() }
+    }
+
+    fn scenario<const N: usize>(&self, controller: ControllerKind, k: f64) -> Result<Scenario<N>, StudyError> {
+        let set = self.set(k);
+        let request = self.setup.request(vec![controller], vec![set.clone()], Timing::paper(Mode::Continuous), self.options.max_horizon);
+        Ok(request.scenario::<N>(controller, &set)?)
+    }
+
+    /// The runs: every flexible law from the paper's start, (28) also from the slow
+    /// manifold, and Slotine–Li on (28)'s grid.
+    fn items<const N: usize>(&self) -> Result<Vec<Item>, StudyError> {
+        let mut items = Vec::new();
+        for k in self.options.factors() {
+            for controller in paper_order() {
+                let rho = fastest_rate(&self.scenario::<N>(controller, k)?);
+                let (horizon, rate) = self.options.timing(rho);
+                let item = Item { k, controller, start: Start::Paper, rho, horizon, rate, keep: false };
+                if controller == ControllerKind::Passivity {
+                    items.push(Item { keep: true, ..item.clone() });
+                    items.push(Item { start: Start::SlowManifold, keep: true, ..item.clone() });
+                    items.push(Item { controller: ControllerKind::SlotineLi, keep: true, ..item });
+                } else {
+                    items.push(item);
+                }
+            }
+        }
+        Ok(items)
+    }
+
+    fn run_item<const N: usize>(&self, item: &Item) -> Result<(Row, Option<Trace>), StudyError> {
+        let mut scenario = self.scenario::<N>(item.controller, item.k)?;
+        scenario.duration = item.horizon;
+        scenario.timing.rate = item.rate;
+        scenario.timing.integrator.max_steps = self.options.step_budget;
+        if item.keep {
+            // ‖u₂₈ − u_SL‖ falls to 1e-9 N·m at the largest k: below the default
+            // tolerances' noise.
+            scenario.timing.integrator.rtol = 1e-11;
+            scenario.timing.integrator.atol = 1e-13;
+        }
+        if item.start == Start::SlowManifold {
+            scenario.start = slow_manifold_start(&scenario);
+        }
+        let engine = if item.controller.is_rigid() { "rigid" } else { "analytic" };
+        let mut trace = Trace::new(engine);
+        let recorder: &mut dyn Recorder<N> = if item.keep { &mut trace } else { &mut () };
+        let outcome = experiment::run(&scenario, recorder)?;
+        let row = Row::new(item.controller, &self.set(item.k), self.setup.plane, &scenario.timing, item.horizon, outcome);
+        Ok((row, item.keep.then_some(trace)))
+    }
+}
+
+impl ForDof for Sweep<'_> {
+    type Output = Result<Continuity, StudyError>;
+
+    fn call<const N: usize>(self) -> Self::Output {
+        let items = self.items::<N>()?;
+        let results = self.setup.parallel("continuity", &items, |item| self.run_item::<N>(item));
+        let mut done: Vec<(Item, Row, Option<Trace>)> = Vec::with_capacity(items.len());
+        for (item, result) in items.into_iter().zip(results) {
+            let (row, trace) = result?;
+            done.push((item, row, trace));
+        }
+        let rigid: Vec<(f64, Trace)> = done
+            .iter()
+            .filter(|(i, _, _)| i.controller.is_rigid())
+            .filter_map(|(i, _, t)| t.clone().map(|t| (i.k, t)))
+            .collect();
+        let points = done
+            .into_iter()
+            .filter(|(i, _, _)| !i.controller.is_rigid())
+            .map(|(item, row, trace)| {
+                let baseline = rigid.iter().find(|(k, _)| *k == item.k).map(|(_, t)| t);
+                let gap_to_rigid = trace.zip(baseline).map(|(t, b)| max_gap(&t, b));
+                let budget_used = row.diverged_signal.as_deref() == Some(MAX_STEPS);
+                let (horizon, row) = match budget_used {
+                    true => (row.metrics.end_time, Row { status: "completed", diverged_at: None, diverged_signal: None, ..row }),
+                    false => (item.horizon, row),
+                };
+                Point { k: item.k, controller: item.controller, start: item.start, fastest_rate: item.rho, horizon, budget_used, row, gap_to_rigid }
+            })
+            .collect();
+        Ok(Continuity { base: self.base, options: self.options.clone(), points })
+    }
+}
+
+/// max over the common samples of ‖u_a − u_b‖∞, N·m.
+fn max_gap(a: &Trace, b: &Trace) -> f64 {
+    let n = a.t.len().min(b.t.len());
+    (0..n).map(|k| a.u.iter().zip(&b.u).map(|(ua, ub)| (ua[k] - ub[k]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max)
+}
+
+/// The scenario's start with the motors moved onto the slow manifold of its (static) law:
+/// links as given, motor angles and velocities such that the deflection φ = q2 − q1 has
+/// φ̈ = 0 and φ⃛ = 0 at t = 0, so that the fast joint mode is not excited to leading
+/// order. Newton's method on (q2, q̇2), the loop being nearly affine in them.
+pub fn slow_manifold_start<const N: usize>(scenario: &Scenario<N>) -> State<N> {
+    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    debug_assert_eq!(controller.state_len(), 0, "the slow manifold start is for static laws");
+    let residual = |w: &DVector<f64>| {
+        let mut x = scenario.start;
+        x.q2 = SVector::from_fn(|i, _| w[i]);
+        x.dq2 = SVector::from_fn(|i, _| w[N + i]);
+        deflection_residual(&scenario.plant, controller.as_ref(), &scenario.reference, &x)
+    };
+    let mut w = DVector::from_fn(2 * N, |i, _| if i < N { scenario.start.q2[i] } else { scenario.start.dq2[i - N] });
+    for _ in 0..8 {
+        let f = residual(&w);
+        let mut jacobian = DMatrix::zeros(2 * N, 2 * N);
+        for col in 0..2 * N {
+            // The residual is nearly affine in w: a large step beats the rounding noise
+            // of the K-sized terms.
+            let h = 1e-6;
+            let mut shifted = w.clone();
+            shifted[col] += h;
+            jacobian.set_column(col, &((residual(&shifted) - &f) / h));
+        }
+        let Some(step) = jacobian.lu().solve(&f) else { break };
+        w -= &step;
+        if step.amax() <= 1e-15 * w.amax().max(1.0) {
+            break;
+        }
+    }
+    State { q2: SVector::from_fn(|i, _| w[i]), dq2: SVector::from_fn(|i, _| w[N + i]), ..scenario.start }
+}
+
+/// (φ̈, φ⃛ / ω₀) at t = 0 for the deflection φ = q2 − q1 of the closed loop, φ⃛ by a central
+/// difference along the flow; ω₀ = 1e3 1/s only balances the two blocks.
+fn deflection_residual<const N: usize>(
+    plant: &FlexibleJointRobot<N>,
+    controller: &dyn Controller<N>,
+    reference: &Reference<N>,
+    x: &State<N>,
+) -> DVector<f64> {
+    let flow = |t: f64, x: &State<N>| plant.derivative(x, &controller.control(&reference.jet(t), x, &[], &mut []).u);
+    let acceleration = |t: f64, x: &State<N>| {
+        let d = flow(t, x);
+        d.dq2 - d.dq1
+    };
+    let h = 1e-6;
+    let f = flow(0.0, x);
+    let jerk = (acceleration(h, &x.add_scaled(h, &f)) - acceleration(-h, &x.add_scaled(-h, &f))) / (2.0 * h);
+    let a = acceleration(0.0, x);
+    DVector::from_fn(2 * N, |i, _| if i < N { a[i] } else { jerk[i - N] / 1e3 })
+}
+
+impl Continuity {
+    /// The points of one law and start, in k order.
+    pub fn series(&self, controller: ControllerKind, start: Start) -> Vec<&Point> {
+        self.points.iter().filter(|p| p.controller == controller && p.start == start).collect()
+    }
+
+    /// The (law, start) pairs of the sweep, in the paper's order.
+    pub fn curves(&self) -> Vec<(ControllerKind, Start)> {
+        let mut curves: Vec<(ControllerKind, Start)> = Vec::new();
+        for p in &self.points {
+            if !curves.contains(&(p.controller, p.start)) {
+                curves.push((p.controller, p.start));
+            }
+        }
+        curves
+    }
+
+    /// Growth exponents of peak |u|, the variation rate, the high-frequency rate and
+    /// ‖u − u_SL‖ against k, over k ≥ [`Options::fit_from`] and completed runs.
+    pub fn fits(&self) -> Vec<Fit> {
+        let measures: [(&'static str, fn(&Point) -> Option<f64>); 4] = [
+            ("peak |u|", |p| Some(p.row.peak_torque)),
+            ("Σ|Δu| / T", |p| Some(p.variation_rate())),
+            ("HF energy / T", |p| Some(p.high_frequency_rate())),
+            ("max ‖u − u_SL‖", |p| p.gap_to_rigid),
+        ];
+        let mut fits = Vec::new();
+        for (controller, start) in self.curves() {
+            for (measure, value) in measures {
+                let points: Vec<(f64, f64)> = self
+                    .series(controller, start)
+                    .into_iter()
+                    .filter(|p| p.k >= self.options.fit_from && !p.row.diverged())
+                    .filter_map(|p| value(p).map(|v| (p.k, v)))
+                    .collect();
+                if !points.is_empty() {
+                    fits.push(Fit { controller, start, measure, exponent: log_slope(&points) });
+                }
+            }
+        }
+        fits
+    }
+
+    /// The exponent fitted for a law, start and measure.
+    pub fn exponent(&self, controller: ControllerKind, start: Start, measure: &str) -> Option<f64> {
+        self.fits().into_iter().find(|f| f.controller == controller && f.start == start && f.measure == measure)?.exponent
+    }
+
+    fn label(controller: ControllerKind, start: Start) -> String {
+        match start {
+            Start::Paper => format!("{} {}", controller.equation(), controller.name()),
+            Start::SlowManifold => format!("{} {}, slow start", controller.equation(), controller.name()),
+        }
+    }
+
+    /// Writes `continuity.png`, `continuity.md` (fits and every run) and
+    /// `continuity.csv` (every run) into the study's folder; returns their paths.
+    pub fn write(&self, setup: &Setup) -> Result<Vec<PathBuf>, StudyError> {
+        let png = setup.file("continuity.png")?;
+        self.figure(&png)?;
+        let mut runs = Table::new(&[
+            "controller", "equation", "start", "k", "K", "fastest rate (1/s)", "horizon (s)", "status", "peak |u| (N·m)",
+            "Σ|Δu|/T (N·m/s)", "HF energy/T (N²·m²)", "rms |q̃1| (rad)", "final |q̃1| (rad)", "max ‖u − u_SL‖ (N·m)",
+        ]);
+        for p in &self.points {
+            runs.push(vec![
+                p.controller.name().into(),
+                p.controller.equation().into(),
+                format!("{:?}", p.start).to_lowercase(),
+                sci(p.k),
+                format!("{:?}", p.row.stiffness.iter().map(|s| sci(*s)).collect::<Vec<_>>()).replace('"', ""),
+                sci(p.fastest_rate),
+                sci(p.horizon),
+                p.row.status.into(),
+                sci(p.row.peak_torque),
+                sci(p.variation_rate()),
+                sci(p.high_frequency_rate()),
+                sci(p.row.rms_error),
+                sci(p.row.final_error),
+                p.gap_to_rigid.map_or(String::new(), sci),
+            ]);
+        }
+        let mut fits = Table::new(&["controller", "start", "measure", "exponent p (measure ∝ k^p)"]);
+        for f in self.fits() {
+            fits.push(vec![
+                Self::label(f.controller, f.start),
+                format!("{:?}", f.start).to_lowercase(),
+                f.measure.into(),
+                f.exponent.map_or("–".into(), |e| format!("{e:+.3}")),
+            ]);
+        }
+        let shortened: Vec<String> = self
+            .curves()
+            .into_iter()
+            .filter_map(|(c, s)| {
+                let series = self.series(c, s);
+                let first = series.iter().find(|p| p.horizon < self.options.max_horizon)?;
+                let last = series.last()?;
+                Some(format!("- {}: from k = {} (T = {} s at k = {})", Self::label(c, s), sci(first.k), sci(last.horizon), sci(last.k)))
+            })
+            .collect();
+        let md = setup.file("continuity.md")?;
+        let text = format!(
+            "# Continuity in K (Section 4.1)\n\n\
+             K = k·K₀, K₀ = {base} = {base_k:?} N·m/rad, {points} values of k from 1 to {k_max}; continuous time, \
+             Dormand–Prince 8(5,3) (rtol 1e-9, atol 1e-11; 1e-11 and 1e-13 for the runs compared with Slotine–Li).\n\n\
+             ## Horizons\n\n\
+             Each run may take {budget} steps of the integrator; its horizon T ends where they run out, at most \
+             {max_horizon} s (ρ below is the spectral radius of the closed-loop Jacobian at the start, the loop's fastest \
+             rate). Horizons shortened:\n\n{shortened}\n\n\
+             Peaks are reached within the first fast transient, which every horizon covers; variations and \
+             high-frequency energies (u through a 2nd-order Butterworth high-pass at 5 Hz) are per second of horizon. \
+             Below a horizon of about 0.2 s the high-pass measures the deviation of u from its start.\n\n\
+             ## Growth exponents (k ≥ {fit_from})\n\n{fits}\n\
+             ‖u − u_SL‖ compares (28) with Slotine–Li (Λ = Λ1, B = B1 + B2, inertia D + J) on the rigid robot, on the \
+             same grid, over their common horizon. From the paper's start the fast joint mode is excited (expected \
+             k^(−1/2)); from the slow manifold it is not (expected k^(−1)).\n\n## Runs\n\n{runs}",
+            base = self.base.name,
+            base_k = self.base.stiffness,
+            points = self.options.points,
+            k_max = sci(self.options.k_max),
+            budget = self.options.step_budget,
+            max_horizon = self.options.max_horizon,
+            shortened = if shortened.is_empty() { "- none".to_string() } else { shortened.join("\n") },
+            fit_from = sci(self.options.fit_from),
+            fits = fits.markdown(),
+            runs = runs.markdown()
+        );
+        write(&md, &text)?;
+        let csv = setup.file("continuity.csv")?;
+        write(&csv, &runs.csv())?;
+        Ok(vec![png, md, csv])
+    }
+
+    fn figure(&self, path: &std::path::Path) -> Result<(), StudyError> {
+        let curves = self.curves();
+        let series = |value: &dyn Fn(&Point) -> Option<f64>, only: &dyn Fn(ControllerKind, Start) -> bool| -> Vec<Series> {
+            curves
+                .iter()
+                .enumerate()
+                .filter(|(_, (c, s))| only(*c, *s))
+                .map(|(i, &(c, s))| Series {
+                    label: Self::label(c, s),
+                    points: self.series(c, s).into_iter().filter(|p| !p.row.diverged()).filter_map(|p| value(p).map(|v| (p.k, v))).collect(),
+                    color: i,
+                    dashed: s == Start::SlowManifold,
+                })
+                .collect()
+        };
+        let paper = |_: ControllerKind, s: Start| s == Start::Paper;
+        let panel = |title: &str, y: &str, series: Vec<Series>, legend: Option<SeriesLabelPosition>| Panel {
+            title: title.into(),
+            x_label: "stiffness factor k (K = k·K₀)".into(),
+            y_label: y.into(),
+            log_x: true,
+            log_y: true,
+            series,
+            legend,
+        };
+        let mut gap = series(&|p| p.gap_to_rigid, &|c, _| c == ControllerKind::Passivity);
+        if let Some(p) = gap.first().and_then(|s| s.points.first().copied()) {
+            let ks: Vec<f64> = self.options.factors();
+            // Reference slopes through half the first point, so that they run beside the data.
+            let slope = |e: f64, label: &str, anchor: (f64, f64)| Series {
+                label: label.into(),
+                points: ks.iter().map(|k| (*k, 0.5 * anchor.1 * (k / anchor.0).powf(e))).collect(),
+                color: 7,
+                dashed: true,
+            };
+            let slow = gap.get(1).and_then(|s| s.points.first().copied()).unwrap_or(p);
+            gap.push(slope(-0.5, "∝ k^(−1/2)", p));
+            gap.push(slope(-1.0, "∝ k^(−1)", slow));
+        }
+        let panels = [
+            panel("(a) peak |u|", "peak |u_i| (N·m)", series(&|p| Some(p.row.peak_torque), &paper), Some(SeriesLabelPosition::UpperLeft)),
+            panel("(b) total variation of u per second", "Σ|Δu| / T (N·m/s)", series(&|p| Some(p.variation_rate()), &paper), None),
+            panel("(c) high-frequency energy of u per second", "∫|u_hp|² dt / T (N²·m²)", series(&|p| Some(p.high_frequency_rate()), &paper), None),
+            panel("(d) fastest rate of the closed loop at the start", "spectral radius ρ (1/s)", series(&|p| Some(p.fastest_rate), &paper), None),
+            panel("(e) (28) against rigid Slotine–Li", "max ‖u₂₈ − u_SL‖∞ (N·m)", gap, Some(SeriesLabelPosition::UpperRight)),
+            panel("(f) horizon simulated (step budget)", "T (s)", series(&|p| Some(p.horizon), &paper), None),
+        ];
+        let title = format!("Continuity in K: K = k·K₀, K₀ = {} N·m/rad (continuous time)", figures::diag(&self.base.stiffness));
+        Ok(figures::grid(path, &title, &panels, 2, (1500, 1650))?)
+    }
+}

@@ -1,0 +1,180 @@
+//! The paper's comparison and its extensions, as campaigns that write figures and
+//! tables: Section 5 ([`paper`]), the continuity in K of Section 4.1 ([`continuity`]),
+//! noise sensitivity ([`noise`]), robustness to unmodelled effects ([`robustness`]) and
+//! the lowest zero-order-hold rate each law survives ([`sampling`]).
+//!
+//! Every study runs its independent runs in parallel (rayon) in a fixed order, so its
+//! results do not depend on the thread count; a progress bar shows on a terminal only.
+
+pub mod continuity;
+pub mod noise;
+pub mod paper;
+pub mod robustness;
+pub mod sampling;
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::collections::BTreeMap;
+
+use rayon::prelude::*;
+
+use crate::control::ControllerKind;
+use crate::experiment::campaign::{CampaignError, Engines, ReferenceKind, Request};
+use crate::experiment::{RecordError, Stop, Timing};
+use crate::report::figures::FigureError;
+use crate::robot::description::{ModelError, StiffnessSet};
+use crate::robot::{Description, Plane};
+
+/// Why a study could not complete.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum StudyError {
+    /// The model or its gains are invalid.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A run could not write its outputs.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// A run of a campaign failed.
+    #[error(transparent)]
+    Campaign(#[from] CampaignError),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Figure(#[from] FigureError),
+    /// A table or summary could not be written.
+    #[error("cannot write {path}: {cause}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        cause: std::io::Error,
+    },
+    /// The study needs something this build or these options do not have.
+    #[error("{0}")]
+    Options(String),
+}
+
+/// What every study shares: the robot, its plane, where outputs go, and how to report
+/// progress and stops.
+#[derive(Clone, Debug)]
+pub struct Setup {
+    /// The robot.
+    pub description: Description,
+    /// Plane of motion.
+    pub plane: Plane,
+    /// Output folder (created if needed).
+    pub out: PathBuf,
+    /// Draw a progress bar (on a terminal).
+    pub progress: bool,
+    /// A request to stop early.
+    pub stop: Stop,
+    /// What recordings say about the command that made them.
+    pub provenance: BTreeMap<String, String>,
+}
+
+impl Setup {
+    /// The output folder, created.
+    pub fn folder(&self) -> Result<&Path, StudyError> {
+        std::fs::create_dir_all(&self.out)
+            .map_err(|cause| StudyError::Write { path: self.out.clone(), cause })?;
+        Ok(&self.out)
+    }
+
+    /// A file in the output folder.
+    pub fn file(&self, name: &str) -> Result<PathBuf, StudyError> {
+        Ok(self.folder()?.join(name))
+    }
+
+    /// A campaign of arm.md's scenario (reference, start, gains) on the analytic
+    /// engine, without effects, files or traces; the caller adjusts the rest.
+    pub fn request(
+        &self,
+        controllers: Vec<ControllerKind>,
+        stiffness_sets: Vec<StiffnessSet>,
+        timing: Timing,
+        duration: f64,
+    ) -> Request {
+        Request {
+            description: self.description.clone(),
+            engines: Engines::Analytic,
+            controllers,
+            stiffness_sets,
+            plane: self.plane,
+            reference: ReferenceKind::Sinusoid,
+            duration,
+            timing,
+            effects: Vec::new(),
+            seed: 1,
+            parameter_error: 0.0,
+            csv: None,
+            mcap: None,
+            traces: false,
+            stop: self.stop.clone(),
+            provenance: self.provenance.clone(),
+        }
+    }
+
+    /// The model's stiffness sets (the paper's two for the default arm).
+    pub fn stiffness_sets(&self) -> Vec<StiffnessSet> {
+        self.description.default_stiffness_sets()
+    }
+
+    /// Runs `f` over `items` in parallel, in order, with a progress bar labelled `what`.
+    pub fn parallel<T: Sync, R: Send>(&self, what: &str, items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+        let bar = ProgressBar::with_draw_target(
+            Some(items.len() as u64),
+            if self.progress && std::io::stderr().is_terminal() { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() },
+        );
+        bar.set_style(
+            ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {elapsed}")
+                .expect("the template is valid")
+                .progress_chars("=> "),
+        );
+        bar.set_prefix(what.to_string());
+        let results = items
+            .par_iter()
+            .map(|item| {
+                let r = f(item);
+                bar.inc(1);
+                r
+            })
+            .collect();
+        bar.finish_and_clear();
+        results
+    }
+}
+
+/// The flexible-joint laws in the paper's panel order (Figs 4 and 5: (a) backstepping
+/// (25), (b) robustified backstepping (26), (c) decoupling (24), (d) modified
+/// passivity (28)), then the others.
+pub fn paper_order() -> Vec<ControllerKind> {
+    let first = [
+        ControllerKind::Backstepping,
+        ControllerKind::BacksteppingRobust,
+        ControllerKind::Decoupling,
+        ControllerKind::Passivity,
+    ];
+    let rest = ControllerKind::ALL.into_iter().filter(|k| !k.is_rigid() && !first.contains(k));
+    first.into_iter().chain(rest).collect()
+}
+
+/// Least-squares slope of log y against log x over the points with y > 0: the growth
+/// exponent of y ∝ x^p.
+pub fn log_slope(points: &[(f64, f64)]) -> Option<f64> {
+    let logs: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0).map(|(x, y)| (x.ln(), y.ln())).collect();
+    if logs.len() < 2 {
+        return None;
+    }
+    let n = logs.len() as f64;
+    let (mx, my) = (logs.iter().map(|p| p.0).sum::<f64>() / n, logs.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxx: f64 = logs.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = logs.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// Writes a text file in the output folder.
+pub fn write(path: &Path, text: &str) -> Result<(), StudyError> {
+    std::fs::write(path, text).map_err(|cause| StudyError::Write { path: path.into(), cause })
+}

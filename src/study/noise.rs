@@ -1,0 +1,205 @@
+//! Noise sensitivity (Section 4.1, third remark): the paper's runs with seeded Gaussian
+//! noise on the measured state at several levels, and how fast each law's torque
+//! roughness grows with the level. The paper predicts (28), which uses q̈1d where the
+//! others use the model's q̈1 (and its derivatives), to be the least sensitive.
+//!
+//! Noise acts in the sampled loop, so the runs are sampled (zero-order hold at the
+//! control rate, arm.md's 1 kHz by default): σ on the angles, √2 σ × rate on the
+//! velocities (see [`Effect::Noise`]). Roughness is the total variation of u and its
+//! energy above 5 Hz; their growth is fitted over the noisy levels as the increase over
+//! the noiseless run, ∝ σ^p.
+
+use std::path::PathBuf;
+
+use super::{Setup, StudyError, log_slope, write};
+use crate::control::ControllerKind;
+use crate::effects::Effect;
+use crate::experiment::campaign;
+use crate::experiment::{Mode, Timing};
+use crate::report::Row;
+use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
+use crate::report::tables::{Table, sci};
+
+/// How the study runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// Noise levels σ on the angles, rad; 0 is the reference run. Default 0, 1e-6, 1e-5,
+    /// 1e-4, 1e-3.
+    pub levels: Vec<f64>,
+    /// Control rate, Hz. Default 1000 (arm.md).
+    pub rate: f64,
+    /// Simulated time per run, s. Default 10.
+    pub duration: f64,
+    /// Seed of the noise. Default 1.
+    pub seed: u64,
+    /// The laws. Default: the rigid baseline and every flexible law.
+    pub controllers: Vec<ControllerKind>,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            levels: vec![0.0, 1e-6, 1e-5, 1e-4, 1e-3],
+            rate: 1000.0,
+            duration: 10.0,
+            seed: 1,
+            controllers: super::paper::controllers(),
+        }
+    }
+}
+
+/// The study's results: one row per level, stiffness set and law.
+#[derive(Clone, Debug)]
+pub struct Noise {
+    /// The options it ran with.
+    pub options: Options,
+    /// (σ, row), levels in order, each level's rows in campaign order.
+    pub runs: Vec<(f64, Row)>,
+}
+
+/// A roughness measure of a row.
+type Measure = fn(&Row) -> f64;
+
+/// The roughness measures: name, unit, value.
+const MEASURES: [(&str, &str, Measure); 2] = [
+    ("Σ|Δu|", "N·m", |r| r.torque_variation),
+    ("HF energy", "N²·m²·s", |r| r.metrics.high_frequency_energy),
+];
+
+/// Runs the study on the model's stiffness sets, one campaign per level.
+pub fn run(setup: &Setup, options: &Options) -> Result<Noise, StudyError> {
+    let timing = Timing { rate: options.rate, ..Timing::paper(Mode::Sampled) };
+    let campaigns = setup.parallel("noise", &options.levels, |&sigma| {
+        let mut request = setup.request(options.controllers.clone(), setup.stiffness_sets(), timing, options.duration);
+        request.seed = options.seed;
+        if sigma > 0.0 {
+            request.effects = vec![Effect::Noise(sigma)];
+        }
+        campaign::execute(&request)
+    });
+    let mut runs = Vec::new();
+    for (&sigma, rows) in options.levels.iter().zip(campaigns) {
+        runs.extend(rows?.into_iter().map(|r| (sigma, r)));
+    }
+    Ok(Noise { options: options.clone(), runs })
+}
+
+impl Noise {
+    /// The runs of one law at one stiffness set, levels in order.
+    pub fn series(&self, controller: ControllerKind, set: &str) -> Vec<(f64, &Row)> {
+        self.runs
+            .iter()
+            .filter(|(_, r)| r.controller == controller.name() && r.stiffness_set == set)
+            .map(|(s, r)| (*s, r))
+            .collect()
+    }
+
+    /// The growth exponent p of `measure` − its noiseless value ∝ σ^p over the noisy
+    /// levels of completed runs, and the increase at the largest level.
+    pub fn growth(&self, controller: ControllerKind, set: &str, measure: Measure) -> (Option<f64>, Option<f64>) {
+        let series = self.series(controller, set);
+        let Some(base) = series.iter().find(|(s, r)| *s == 0.0 && !r.diverged()).map(|(_, r)| measure(r)) else {
+            return (None, None);
+        };
+        let points: Vec<(f64, f64)> =
+            series.iter().filter(|(s, r)| *s > 0.0 && !r.diverged()).map(|(s, r)| (*s, measure(r) - base)).collect();
+        (log_slope(&points), points.last().map(|p| p.1))
+    }
+
+    /// Writes `noise.png`, `noise.md` and `noise.csv` into the study's folder.
+    pub fn write(&self, setup: &Setup) -> Result<Vec<PathBuf>, StudyError> {
+        let o = &self.options;
+        let sets = setup.stiffness_sets();
+        let mut runs = Table::new(&[
+            "controller", "equation", "K", "σ (rad)", "status", "Σ|Δu| (N·m)", "HF energy (N²·m²·s)", "rms |q̃1| (rad)",
+            "final |q̃1| (rad)", "peak |u| (N·m)",
+        ]);
+        for (sigma, r) in &self.runs {
+            runs.push(vec![
+                r.controller.into(),
+                r.equation.into(),
+                figures::diag(&r.stiffness),
+                sci(*sigma),
+                r.status.into(),
+                sci(r.torque_variation),
+                sci(r.metrics.high_frequency_energy),
+                sci(r.rms_error),
+                sci(r.final_error),
+                sci(r.peak_torque),
+            ]);
+        }
+        let largest = o.levels.iter().copied().fold(0.0, f64::max);
+        let mut growth = Table::new(&[
+            "controller",
+            "equation",
+            "K",
+            "Σ|Δu| growth p",
+            &format!("Σ|Δu| increase at σ = {} (N·m)", sci(largest)),
+            "HF energy growth p",
+            &format!("HF energy increase at σ = {} (N²·m²·s)", sci(largest)),
+        ]);
+        for set in &sets {
+            for &c in &o.controllers {
+                let mut row = vec![c.name().into(), c.equation().into(), figures::diag(&set.stiffness)];
+                for (_, _, measure) in MEASURES {
+                    let (p, increase) = self.growth(c, &set.name, measure);
+                    row.push(p.map_or("–".into(), |p| format!("{p:.2}")));
+                    row.push(increase.map_or("–".into(), sci));
+                }
+                growth.push(row);
+            }
+        }
+        let md = setup.file("noise.md")?;
+        write(
+            &md,
+            &format!(
+                "# Noise sensitivity (Section 4.1)\n\nSampled at {} Hz (zero-order hold, RK4 at ≤ 1 ms), {} s, seeded \
+                 Gaussian noise on the measured state: σ on the angles, √2 σ × rate on the velocities (seed {}). \
+                 Growth p: the increase of the measure over the noiseless run ∝ σ^p, fitted over the noisy levels \
+                 (–: the law diverges or does not depend on σ there).\n\n## Growth of torque roughness\n\n{}\n\
+                 ## Runs\n\n{}",
+                figures::tick(o.rate),
+                o.duration,
+                o.seed,
+                growth.markdown(),
+                runs.markdown()
+            ),
+        )?;
+        let csv = setup.file("noise.csv")?;
+        write(&csv, &runs.csv())?;
+        let png = setup.file("noise.png")?;
+        let mut panels = Vec::new();
+        for set in &sets {
+            for (name, unit, measure) in MEASURES {
+                let series = o
+                    .controllers
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &c)| Series {
+                        label: format!("{} {}", c.equation(), c.name()),
+                        points: self
+                            .series(c, &set.name)
+                            .into_iter()
+                            .filter(|(s, r)| *s > 0.0 && !r.diverged())
+                            .map(|(s, r)| (s, measure(r)))
+                            .collect(),
+                        color: i,
+                        dashed: c.is_rigid(),
+                    })
+                    .collect();
+                panels.push(Panel {
+                    title: format!("{name} of u, K = {} N·m/rad", figures::diag(&set.stiffness)),
+                    x_label: "noise σ on the measured angles (rad)".into(),
+                    y_label: format!("{name} ({unit})"),
+                    log_x: true,
+                    log_y: true,
+                    series,
+                    legend: Some(SeriesLabelPosition::UpperLeft),
+                });
+            }
+        }
+        let title = format!("Noise sensitivity: torque roughness against measurement noise ({} Hz, diverged runs omitted)", figures::tick(o.rate));
+        figures::grid(&png, &title, &panels, 2, (1500, 560 * sets.len() as u32 + 60))?;
+        Ok(vec![png, md, csv])
+    }
+}

@@ -1,0 +1,195 @@
+//! Robustness to unmodelled effects (Section 4.3, and the harness's purpose): every law
+//! against every effect MuJoCo models and the Spong model leaves out, each at a stated
+//! strength, and against an error of the controllers' link parameters; measures
+//! relative to the nominal MuJoCo run of the same law.
+//!
+//! The runs are MuJoCo in lockstep with the analytic model, sampled at the control rate
+//! (MuJoCo steps in discrete time), 10 s from arm.md's start.
+
+use std::path::PathBuf;
+
+use super::{Setup, StudyError, write};
+use crate::control::ControllerKind;
+use crate::effects::Effect;
+use crate::experiment::campaign::{self, Engines};
+use crate::experiment::{Mode, Timing};
+use crate::report::Row;
+use crate::report::figures;
+use crate::report::tables::{Table, sci};
+
+/// How the study runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// The effects, one column each. Default: all, at their default strengths.
+    pub effects: Vec<Effect>,
+    /// A column with the controllers' link masses and inertias off by this relative
+    /// error, if any. Default 0.2.
+    pub parameter_error: Option<f64>,
+    /// Control rate, Hz. Default 1000 (arm.md).
+    pub rate: f64,
+    /// Simulated time per run, s. Default 10.
+    pub duration: f64,
+    /// The laws. Default: the rigid baseline and every flexible law.
+    pub controllers: Vec<ControllerKind>,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            effects: Effect::defaults(),
+            parameter_error: Some(0.2),
+            rate: 1000.0,
+            duration: 10.0,
+            controllers: super::paper::controllers(),
+        }
+    }
+}
+
+/// One column of the matrix: what differs from the nominal run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Column {
+    /// As the table shows it.
+    pub label: String,
+    /// The effects of the column's runs.
+    pub effects: Vec<Effect>,
+    /// The controllers' parameter error.
+    pub parameter_error: f64,
+}
+
+/// The study's results.
+#[derive(Clone, Debug)]
+pub struct Robustness {
+    /// The options it ran with.
+    pub options: Options,
+    /// The nominal column first, then one per effect and the parameter error.
+    pub columns: Vec<Column>,
+    /// The MuJoCo rows of each column, in campaign order (stiffness sets × laws).
+    pub rows: Vec<Vec<Row>>,
+}
+
+/// A measure compared with the nominal run.
+type Measure = fn(&Row) -> f64;
+
+/// The measures of the table: name, value.
+const MEASURES: [(&str, Measure); 3] = [
+    ("rms |q̃1|", |r| r.rms_error),
+    ("peak |u|", |r| r.peak_torque),
+    ("Σ|Δu|", |r| r.torque_variation),
+];
+
+impl Options {
+    /// The columns: nominal, each effect, the parameter error.
+    pub fn columns(&self) -> Vec<Column> {
+        let nominal = Column { label: "nominal".into(), effects: Vec::new(), parameter_error: 0.0 };
+        let effects = self.effects.iter().map(|e| Column { label: e.label(), effects: vec![*e], parameter_error: 0.0 });
+        let parameters = self.parameter_error.map(|p| Column {
+            label: format!("link parameters {:+}%", 100.0 * p),
+            effects: Vec::new(),
+            parameter_error: p,
+        });
+        std::iter::once(nominal).chain(effects).chain(parameters).collect()
+    }
+}
+
+/// Runs the matrix on the model's stiffness sets, one campaign per column.
+pub fn run(setup: &Setup, options: &Options) -> Result<Robustness, StudyError> {
+    let columns = options.columns();
+    let timing = Timing { rate: options.rate, ..Timing::paper(Mode::Sampled) };
+    let results = setup.parallel("robustness", &columns, |column| {
+        let mut request = setup.request(options.controllers.clone(), setup.stiffness_sets(), timing, options.duration);
+        request.engines = Engines::Mujoco;
+        request.effects = column.effects.clone();
+        request.parameter_error = column.parameter_error;
+        campaign::execute(&request)
+    });
+    let rows = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    Ok(Robustness { options: options.clone(), columns, rows })
+}
+
+impl Robustness {
+    /// measure(run) / measure(nominal run) for the law at `index` in campaign order and
+    /// column `column`: NaN if the run diverged, `None` if the nominal run did.
+    pub fn ratio(&self, column: usize, index: usize, measure: Measure) -> Option<f64> {
+        let nominal = &self.rows[0][index];
+        if nominal.diverged() {
+            return None;
+        }
+        let run = &self.rows[column][index];
+        Some(if run.diverged() { f64::NAN } else { measure(run) / measure(nominal) })
+    }
+
+    /// The ratio of a law at a stiffness set in the column labelled `label`.
+    pub fn ratio_of(&self, controller: ControllerKind, set: &str, label: &str, measure: Measure) -> Option<f64> {
+        let column = self.columns.iter().position(|c| c.label == label)?;
+        let index = self.rows[0].iter().position(|r| r.controller == controller.name() && r.stiffness_set == set)?;
+        self.ratio(column, index, measure)
+    }
+
+    fn row_label(row: &Row) -> String {
+        format!("{} {}, K = {}", row.equation, row.controller, figures::diag(&row.stiffness))
+    }
+
+    /// Writes `robustness.png` (the heat map of rms |q̃1| ratios), `robustness.md` and
+    /// `robustness.csv` into the study's folder.
+    pub fn write(&self, setup: &Setup) -> Result<Vec<PathBuf>, StudyError> {
+        let o = &self.options;
+        let nominal = &self.rows[0];
+        let mut table = Table::new(&[
+            "controller", "equation", "K", "column", "status", "rms |q̃1| (rad)", "peak |u| (N·m)", "Σ|Δu| (N·m)",
+            "rms |q̃1| ratio", "peak |u| ratio", "Σ|Δu| ratio", "max |x_mujoco − x_analytic| (rad, rad/s)",
+        ]);
+        for (c, column) in self.columns.iter().enumerate() {
+            for (i, r) in self.rows[c].iter().enumerate() {
+                let mut cells = vec![
+                    r.controller.into(),
+                    r.equation.into(),
+                    figures::diag(&r.stiffness),
+                    column.label.clone(),
+                    match (&r.diverged_at, &r.diverged_signal) {
+                        (Some(t), Some(s)) => format!("diverged at {t:.3} s ({s})"),
+                        _ => r.status.into(),
+                    },
+                    sci(r.rms_error),
+                    sci(r.peak_torque),
+                    sci(r.torque_variation),
+                ];
+                for (_, measure) in MEASURES {
+                    cells.push(self.ratio(c, i, measure).map_or("nominal diverged".into(), |v| format!("{v:.3}")));
+                }
+                cells.push(r.max_state_difference.map_or(String::new(), sci));
+                table.push(cells);
+            }
+        }
+        let md = setup.file("robustness.md")?;
+        write(
+            &md,
+            &format!(
+                "# Robustness to unmodelled effects (Section 4.3)\n\nMuJoCo in lockstep with the analytic model, \
+                 sampled at {} Hz, {} s from arm.md's start; each column adds one effect to MuJoCo (or to the loop) at \
+                 the strength its label states, or gives the controllers link masses and inertias off by the stated \
+                 error. Ratios are to the nominal MuJoCo run of the same law (NaN: diverged). The last column is the \
+                 largest state difference between MuJoCo and the analytic Spong model over the run: the size of the \
+                 effect on the plant.\n\n{}",
+                figures::tick(o.rate),
+                o.duration,
+                table.markdown()
+            ),
+        )?;
+        let csv = setup.file("robustness.csv")?;
+        write(&csv, &table.csv())?;
+        let png = setup.file("robustness.png")?;
+        let labels: Vec<String> = nominal.iter().map(Self::row_label).collect();
+        let columns: Vec<String> = self.columns[1..].iter().map(|c| c.label.clone()).collect();
+        let values: Vec<Vec<Option<f64>>> =
+            (0..nominal.len()).map(|i| (1..self.columns.len()).map(|c| self.ratio(c, i, MEASURES[0].1)).collect()).collect();
+        figures::heat_map(
+            &png,
+            &format!("Robustness: rms |q̃1| relative to the nominal MuJoCo run ({} Hz, {} s)", figures::tick(o.rate), o.duration),
+            &labels,
+            &columns,
+            &values,
+            "blue: better than nominal, red: worse (log scale, saturating at 100×); dark: diverged; –: the nominal run diverged",
+        )?;
+        Ok(vec![png, md, csv])
+    }
+}

@@ -1,0 +1,298 @@
+//! Sampled-data control (beyond the paper, which is continuous-time): the lowest
+//! zero-order-hold rate at which each law still converges, found by bisection on a log
+//! scale, and the tracking error against the rate.
+//!
+//! A run converges when it completes within the divergence bounds and its final
+//! |q̃1| is at most [`Options::tolerance`]. Convergence is taken to be monotone in the
+//! rate (faster sampling is closer to the continuous law, which converges); the scan
+//! shows where that holds.
+
+use std::path::PathBuf;
+
+use super::{Setup, StudyError, paper_order, write};
+use crate::control::ControllerKind;
+use crate::experiment::{self, ForDof, Mode, Timing, dispatch};
+use crate::report::Row;
+use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
+use crate::report::tables::{Table, sci};
+use crate::robot::description::StiffnessSet;
+
+/// How the study runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// Lowest rate searched, Hz. Default 100.
+    pub min_rate: f64,
+    /// Highest rate searched, Hz. Default 1e5.
+    pub max_rate: f64,
+    /// Bisection steps on log(rate): the threshold is bracketed within a factor
+    /// (max/min)^(2^−steps). Default 8 (a factor 1.027).
+    pub steps: usize,
+    /// Simulated time per run, s. Default 5.
+    pub duration: f64,
+    /// Largest final |q̃1| of a converged run, rad. Default 1e-2.
+    pub tolerance: f64,
+    /// Rates of the error scan per decade (0: no scan). Default 3.
+    pub scan_per_decade: usize,
+    /// The laws. Default: the rigid baseline and every flexible law.
+    pub controllers: Vec<ControllerKind>,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            min_rate: 100.0,
+            max_rate: 1e5,
+            steps: 8,
+            duration: 5.0,
+            tolerance: 1e-2,
+            scan_per_decade: 3,
+            controllers: std::iter::once(ControllerKind::SlotineLi).chain(paper_order()).collect(),
+        }
+    }
+}
+
+impl Options {
+    /// The rates of the error scan, Hz, log-spaced from `min_rate` to `max_rate`.
+    pub fn scan_rates(&self) -> Vec<f64> {
+        if self.scan_per_decade == 0 {
+            return Vec::new();
+        }
+        let decades = (self.max_rate / self.min_rate).log10();
+        let n = (decades * self.scan_per_decade as f64).round().max(1.0) as usize;
+        (0..=n).map(|i| self.min_rate * 10f64.powf(decades * i as f64 / n as f64)).collect()
+    }
+}
+
+/// The lowest converging rate of one law at one stiffness.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Threshold {
+    /// It converges at every rate searched.
+    Below(f64),
+    /// It converges at `rate` (within the bisection's bracket) and not below `below`.
+    At {
+        /// The lowest converging rate found, Hz.
+        rate: f64,
+        /// The highest failing rate found, Hz.
+        below: f64,
+    },
+    /// It does not converge at the highest rate searched.
+    Above(f64),
+}
+
+impl Threshold {
+    /// As the table shows it.
+    pub fn describe(&self) -> String {
+        match self {
+            Threshold::Below(r) => format!("≤ {}", figures::tick(*r)),
+            Threshold::At { rate, below } => format!("{} (fails at {})", figures::tick(*rate), figures::tick(*below)),
+            Threshold::Above(r) => format!("> {}", figures::tick(*r)),
+        }
+    }
+
+    /// The lowest converging rate, if any was found, Hz.
+    pub fn rate(&self) -> Option<f64> {
+        match self {
+            Threshold::Below(r) | Threshold::At { rate: r, .. } => Some(*r),
+            Threshold::Above(_) => None,
+        }
+    }
+}
+
+/// One law at one stiffness.
+#[derive(Clone, Debug)]
+pub struct Law {
+    /// The law.
+    pub controller: ControllerKind,
+    /// The stiffness set.
+    pub stiffness: StiffnessSet,
+    /// Its lowest converging rate.
+    pub threshold: Threshold,
+    /// The scan: (rate, row of the run at that rate).
+    pub scan: Vec<(f64, Row)>,
+}
+
+/// The study's results.
+#[derive(Clone, Debug)]
+pub struct Sampling {
+    /// The options it ran with.
+    pub options: Options,
+    /// Every law at every stiffness set.
+    pub laws: Vec<Law>,
+}
+
+/// Runs the study on the model's stiffness sets.
+pub fn run(setup: &Setup, options: &Options) -> Result<Sampling, StudyError> {
+    dispatch(setup.description.dof(), Study { setup, options })
+}
+
+struct Study<'a> {
+    setup: &'a Setup,
+    options: &'a Options,
+}
+
+impl Study<'_> {
+    /// One sampled run at `rate`.
+    fn probe<const N: usize>(&self, controller: ControllerKind, set: &StiffnessSet, rate: f64) -> Result<Row, StudyError> {
+        let timing = Timing { rate, ..Timing::paper(Mode::Sampled) };
+        let request = self.setup.request(vec![controller], vec![set.clone()], timing, self.options.duration);
+        let scenario = request.scenario::<N>(controller, set)?;
+        let outcome = experiment::run(&scenario, &mut ())?;
+        Ok(Row::new(controller, set, self.setup.plane, &timing, self.options.duration, outcome))
+    }
+
+    fn converges(&self, row: &Row) -> bool {
+        row.status == "completed" && row.final_error <= self.options.tolerance
+    }
+
+    /// Bisection on log(rate) between `min_rate` and `max_rate`.
+    fn threshold<const N: usize>(&self, controller: ControllerKind, set: &StiffnessSet) -> Result<Threshold, StudyError> {
+        let o = self.options;
+        let (mut lo, mut hi) = (o.min_rate, o.max_rate);
+        if self.converges(&self.probe::<N>(controller, set, lo)?) {
+            return Ok(Threshold::Below(lo));
+        }
+        let mut hi_converges = false;
+        for _ in 0..o.steps {
+            let mid = (lo * hi).sqrt();
+            if self.converges(&self.probe::<N>(controller, set, mid)?) {
+                (hi, hi_converges) = (mid, true);
+            } else {
+                lo = mid;
+            }
+        }
+        if !hi_converges && !self.converges(&self.probe::<N>(controller, set, hi)?) {
+            return Ok(Threshold::Above(hi));
+        }
+        Ok(Threshold::At { rate: hi, below: lo })
+    }
+}
+
+impl ForDof for Study<'_> {
+    type Output = Result<Sampling, StudyError>;
+
+    fn call<const N: usize>(self) -> Self::Output {
+        let sets = self.setup.stiffness_sets();
+        let pairs: Vec<(ControllerKind, &StiffnessSet)> =
+            sets.iter().flat_map(|s| self.options.controllers.iter().map(move |&c| (c, s))).collect();
+        let rates = self.options.scan_rates();
+        // Every run is its own task: the costly fast rates spread over the cores.
+        enum Task<'a> {
+            Threshold(ControllerKind, &'a StiffnessSet),
+            Scan(ControllerKind, &'a StiffnessSet, f64),
+        }
+        let tasks: Vec<Task> = pairs
+            .iter()
+            .flat_map(|&(c, s)| std::iter::once(Task::Threshold(c, s)).chain(rates.iter().map(move |&r| Task::Scan(c, s, r))))
+            .collect();
+        enum Done {
+            Threshold(Threshold),
+            Scan(f64, Row),
+        }
+        let done = self.setup.parallel("sampling", &tasks, |task| match *task {
+            Task::Threshold(c, s) => self.threshold::<N>(c, s).map(Done::Threshold),
+            Task::Scan(c, s, r) => self.probe::<N>(c, s, r).map(|row| Done::Scan(r, row)),
+        });
+        let mut laws: Vec<Law> = Vec::new();
+        for (task, result) in tasks.iter().zip(done) {
+            match (task, result?) {
+                (Task::Threshold(c, s), Done::Threshold(threshold)) => {
+                    laws.push(Law { controller: *c, stiffness: (*s).clone(), threshold, scan: Vec::new() })
+                }
+                (Task::Scan(..), Done::Scan(rate, row)) => {
+                    laws.last_mut().expect("a threshold task precedes its scan").scan.push((rate, row))
+                }
+                _ => unreachable!("each task gives its own kind of result"),
+            }
+        }
+        Ok(Sampling { options: self.options.clone(), laws })
+    }
+}
+
+impl Sampling {
+    /// The law at a stiffness set.
+    pub fn law(&self, controller: ControllerKind, set: &str) -> Option<&Law> {
+        self.laws.iter().find(|l| l.controller == controller && l.stiffness.name == set)
+    }
+
+    /// Writes `sampling.png`, `sampling.md` and `sampling.csv` into the study's folder.
+    pub fn write(&self, setup: &Setup) -> Result<Vec<PathBuf>, StudyError> {
+        let o = &self.options;
+        let mut thresholds = Table::new(&["controller", "equation", "K", "lowest converging rate (Hz)"]);
+        for l in &self.laws {
+            thresholds.push(vec![
+                l.controller.name().into(),
+                l.controller.equation().into(),
+                figures::diag(&l.stiffness.stiffness),
+                l.threshold.describe(),
+            ]);
+        }
+        let mut scan = Table::new(&["controller", "equation", "K", "rate (Hz)", "status", "final |q̃1| (rad)", "rms |q̃1| (rad)", "peak |u| (N·m)"]);
+        for l in &self.laws {
+            for (rate, row) in &l.scan {
+                scan.push(vec![
+                    l.controller.name().into(),
+                    l.controller.equation().into(),
+                    figures::diag(&l.stiffness.stiffness),
+                    figures::tick(*rate),
+                    row.status.into(),
+                    sci(row.final_error),
+                    sci(row.rms_error),
+                    sci(row.peak_torque),
+                ]);
+            }
+        }
+        let md = setup.file("sampling.md")?;
+        write(
+            &md,
+            &format!(
+                "# Sampled-data control: the lowest zero-order-hold rate\n\n\
+                 Each law under a zero-order hold at the control rate, plant by RK4 in steps of at most 1 ms, \
+                 {} s from arm.md's start. Converged: the run completes within the divergence bounds and its final \
+                 |q̃1| ≤ {} rad. Bisection on log(rate) over {} … {} Hz, {} steps.\n\n\
+                 ## Lowest converging rate\n\n{}\n## Tracking error against the rate\n\n{}",
+                o.duration,
+                o.tolerance,
+                figures::tick(o.min_rate),
+                figures::tick(o.max_rate),
+                o.steps,
+                thresholds.markdown(),
+                scan.markdown()
+            ),
+        )?;
+        let csv = setup.file("sampling.csv")?;
+        write(&csv, &scan.csv())?;
+        let png = setup.file("sampling.png")?;
+        let sets = setup.stiffness_sets();
+        let panels: Vec<Panel> = sets
+            .iter()
+            .map(|set| Panel {
+                title: format!("K = {} N·m/rad (diverged rates omitted)", figures::diag(&set.stiffness)),
+                x_label: "control rate (Hz)".into(),
+                y_label: format!("final |q̃1| after {} s (rad)", o.duration),
+                log_x: true,
+                log_y: true,
+                series: self
+                    .laws
+                    .iter()
+                    .filter(|l| l.stiffness.name == set.name)
+                    .enumerate()
+                    .map(|(i, l)| Series {
+                        label: format!("{} {}: lowest rate {} Hz", l.controller.equation(), l.controller.name(), l.threshold.describe()),
+                        points: l.scan.iter().filter(|(_, r)| r.status == "completed").map(|(rate, r)| (*rate, r.final_error)).collect(),
+                        color: i,
+                        dashed: l.controller.is_rigid(),
+                    })
+                    .chain(std::iter::once(Series {
+                        label: "convergence tolerance".into(),
+                        points: vec![(o.min_rate, o.tolerance), (o.max_rate, o.tolerance)],
+                        color: 7,
+                        dashed: true,
+                    }))
+                    .collect(),
+                legend: Some(SeriesLabelPosition::UpperRight),
+            })
+            .collect();
+        figures::grid(&png, "Sampled-data control: tracking error against the zero-order-hold rate", &panels, 1, (1300, 560 * panels.len() as u32 + 60))?;
+        Ok(vec![png, md, csv])
+    }
+}
