@@ -112,7 +112,12 @@ struct RobustnessArgs {
     #[arg(long, value_name = "NAME[=VALUE],…|all", default_value = "all")]
     effects: String,
     /// Relative error of the controllers' link parameters for its own column (0: none).
-    #[arg(long, value_name = "E", default_value_t = 0.2, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "E",
+        default_value_t = 0.2,
+        allow_negative_numbers = true
+    )]
     parameter_error: f64,
     /// Control rate, Hz.
     #[arg(long, default_value_t = 1000.0)]
@@ -120,7 +125,8 @@ struct RobustnessArgs {
     /// Simulated time per run, s.
     #[arg(long, default_value_t = 10.0)]
     duration: f64,
-    /// Law(s): all, or comma-separated names.
+    /// Law(s): all (every flexible-joint law; the rigid baseline has no nominal run on
+    /// the flexible MuJoCo arm), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -139,10 +145,10 @@ struct SamplingArgs {
     #[arg(long, default_value_t = 8)]
     steps: usize,
     /// Simulated time per run, s.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 10.0)]
     duration: f64,
     /// Largest final |q̃1| of a converged run, rad.
-    #[arg(long, default_value_t = 1e-2)]
+    #[arg(long, default_value_t = 1e-3)]
     tolerance: f64,
     /// Law(s): all, or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
@@ -329,7 +335,11 @@ impl StudyArgs {
             out: self.out.unwrap_or_else(|| Path::new("logs").join(study)),
             progress: true,
             stop: Stop::new(interruption()?),
-            provenance: [("command".to_string(), std::env::args().collect::<Vec<_>>().join(" "))].into(),
+            provenance: [(
+                "command".to_string(),
+                std::env::args().collect::<Vec<_>>().join(" "),
+            )]
+            .into(),
         })
     }
 }
@@ -340,14 +350,22 @@ fn finish(setup: &Setup, files: &[PathBuf], started: Instant) -> ExitCode {
     for f in files {
         println!("wrote {}", f.display());
     }
-    println!("outputs in {} ({:.1} s)", setup.out.display(), started.elapsed().as_secs_f64());
+    println!(
+        "outputs in {} ({:.1} s)",
+        setup.out.display(),
+        started.elapsed().as_secs_f64()
+    );
     stopped(&setup.stop, "the runs ended early").unwrap_or(ExitCode::SUCCESS)
 }
 
 /// If a signal asked to stop: says so and returns 128 + the signal.
 fn stopped(stop: &Stop, what: &str) -> Option<ExitCode> {
     let signal = stop.requested()?;
-    let name = if signal == signal_hook::consts::SIGINT as usize { "SIGINT" } else { "SIGTERM" };
+    let name = if signal == signal_hook::consts::SIGINT as usize {
+        "SIGINT"
+    } else {
+        "SIGTERM"
+    };
     eprintln!("flexjoint: stopped by {name}; {what}, every output closed and readable");
     Some(ExitCode::from(128 + signal as u8))
 }
@@ -380,7 +398,11 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     }
     if let Some(sweep) = sweep.transpose()? {
         files.extend(sweep.write(&setup)?);
-        for fit in sweep.fits().iter().filter(|f| f.measure == "peak |u|" || f.measure == "max ‖u − u_SL‖") {
+        for fit in sweep
+            .fits()
+            .iter()
+            .filter(|f| f.measure == "peak |u|" || f.measure == "max ‖u − u_SL‖")
+        {
             println!(
                 "continuity: {} {}, {:?} start: ∝ k^{}",
                 fit.controller.equation(),
@@ -418,18 +440,27 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     positive("--rate", args.rate)?;
     positive("--duration", args.duration)?;
     if !(args.parameter_error > -1.0 && args.parameter_error.is_finite()) {
-        bail!("--parameter-error must be above -1 (the model's masses stay positive), got {}", args.parameter_error);
+        bail!(
+            "--parameter-error must be above -1 (the model's masses stay positive), got {}",
+            args.parameter_error
+        );
     }
     let effects = match args.effects.as_str() {
         "all" => Effect::defaults(),
-        list => list.split(',').map(Effect::parse).collect::<Result<Vec<_>, _>>()?,
+        list => list
+            .split(',')
+            .map(Effect::parse)
+            .collect::<Result<Vec<_>, _>>()?,
     };
     let options = study::robustness::Options {
         effects,
         parameter_error: (args.parameter_error != 0.0).then_some(args.parameter_error),
         rate: args.rate,
         duration: args.duration,
-        controllers: parse_controllers(&args.controller)?,
+        controllers: match args.controller.as_str() {
+            "all" => study::paper_order(),
+            spec => parse_controllers(spec)?,
+        },
     };
     let setup = args.study.setup("robustness")?;
     let result = study::robustness::run(&setup, &options)?;
@@ -443,7 +474,11 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
     positive("--duration", args.duration)?;
     positive("--tolerance", args.tolerance)?;
     if !(args.max_rate > args.min_rate && args.max_rate.is_finite()) {
-        bail!("--max-rate must be above --min-rate ({}), got {}", args.min_rate, args.max_rate);
+        bail!(
+            "--max-rate must be above --min-rate ({}), got {}",
+            args.min_rate,
+            args.max_rate
+        );
     }
     let options = study::sampling::Options {
         min_rate: args.min_rate,
@@ -457,7 +492,13 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
     let setup = args.study.setup("sampling")?;
     let result = study::sampling::run(&setup, &options)?;
     for law in &result.laws {
-        println!("{} {} at K = {}: lowest rate {} Hz", law.controller.equation(), law.controller.name(), law.stiffness.name, law.threshold.describe());
+        println!(
+            "{} {} at K = {}: lowest rate {} Hz",
+            law.controller.equation(),
+            law.controller.name(),
+            law.stiffness.name,
+            law.threshold.describe()
+        );
     }
     let files = result.write(&setup)?;
     Ok(finish(&setup, &files, started))

@@ -241,3 +241,50 @@ fn bad_files_get_one_line_errors() {
         "flexjoint: cannot write /nonexistent/dir/run.csv: No such file or directory (os error 2)"
     );
 }
+
+#[test]
+fn bad_study_options_get_one_line_errors() {
+    assert_eq!(
+        error_of(&["paper", "--k-max", "0"], 1),
+        "flexjoint: --k-max must be positive, got 0"
+    );
+    assert_eq!(
+        error_of(&["noise", "--levels", "0,-1"], 1),
+        "flexjoint: --levels must be non-negative, got -1"
+    );
+    assert_eq!(
+        error_of(&["noise", "--controller", "pid"], 1),
+        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity)"
+    );
+    assert_eq!(
+        error_of(&["robustness", "--effects", "wind"], 1),
+        "flexjoint: unknown effect 'wind' (expected one of damping, friction, coupling, stiffness, rotor-inertia, payload, saturation, noise, delay)"
+    );
+    assert_eq!(
+        error_of(&["robustness", "--parameter-error=-1"], 1),
+        "flexjoint: --parameter-error must be above -1 (the model's masses stay positive), got -1"
+    );
+    assert_eq!(
+        error_of(&["sampling", "--min-rate", "1000", "--max-rate", "100"], 1),
+        "flexjoint: --max-rate must be above --min-rate (1000), got 100"
+    );
+    assert_eq!(
+        error_of(&["sampling", "--tolerance", "0"], 1),
+        "flexjoint: --tolerance must be positive, got 0"
+    );
+    assert_eq!(
+        error_of(
+            &[
+                "noise",
+                "--levels",
+                "0",
+                "--duration",
+                "0.1",
+                "--out",
+                "/proc/flexjoint"
+            ],
+            1
+        ),
+        "flexjoint: cannot write /proc/flexjoint: No such file or directory (os error 2)"
+    );
+}

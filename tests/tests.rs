@@ -8,6 +8,8 @@ mod jets;
 mod model;
 #[cfg(feature = "mujoco")]
 mod mujoco;
+mod paper;
 mod recording;
 mod reference;
+mod studies;
 mod theorems;

@@ -58,7 +58,13 @@ pub struct Integrator {
 
 impl Default for Integrator {
     fn default() -> Integrator {
-        Integrator { method: Method::Dop853, rtol: 1e-9, atol: 1e-11, max_steps: 10_000_000, h_max: f64::INFINITY }
+        Integrator {
+            method: Method::Dop853,
+            rtol: 1e-9,
+            atol: 1e-11,
+            max_steps: 10_000_000,
+            h_max: f64::INFINITY,
+        }
     }
 }
 
@@ -97,7 +103,9 @@ impl<const N: usize> ClosedLoop<'_, N> {
         let z = &y[4 * N..4 * N + nz];
         let (x_dot, rest) = dy.split_at_mut(4 * N);
         let (z_dot, w_dot) = rest.split_at_mut(nz);
-        let out = self.controller.control(&self.reference.jet(t), &x, z, z_dot);
+        let out = self
+            .controller
+            .control(&self.reference.jet(t), &x, z, z_dot);
         self.plant.derivative(&x, &out.u).write_to(x_dot);
         w_dot[0] = out.signals.lyapunov_rate;
     }
@@ -197,20 +205,39 @@ pub fn integrate<const N: usize>(
     let mut y0 = vec![0.0; len];
     x0.write_to(&mut y0);
     y0[4 * N..4 * N + z0.len()].copy_from_slice(z0);
-    let system = ClosedLoop { plant, controller, reference, len };
-    let mut grid = Grid { period, steps, next: 0, len, on_sample };
+    let system = ClosedLoop {
+        plant,
+        controller,
+        reference,
+        len,
+    };
+    let mut grid = Grid {
+        period,
+        steps,
+        next: 0,
+        len,
+        on_sample,
+    };
     let tf = steps as f64 * period;
     let i = integrator;
     let result = match i.method {
         Method::Radau5 if len <= RADAU_CAPACITY => {
             let mut y = [0.0; RADAU_CAPACITY];
             y[..len].copy_from_slice(&y0);
-            let mut method = ImplicitRungeKutta::radau5().rtol(i.rtol).atol(i.atol).max_steps(i.max_steps).h_max(i.h_max);
+            let mut method = ImplicitRungeKutta::radau5()
+                .rtol(i.rtol)
+                .atol(i.atol)
+                .max_steps(i.max_steps)
+                .h_max(i.h_max);
             solve(&mut method, &system, tf, &y, &mut grid)
         }
         // Radau with a larger state would need a larger array: Dormand–Prince instead.
         _ => {
-            let mut method = ExplicitRungeKutta::dop853().rtol(i.rtol).atol(i.atol).max_steps(i.max_steps).h_max(i.h_max);
+            let mut method = ExplicitRungeKutta::dop853()
+                .rtol(i.rtol)
+                .atol(i.atol)
+                .max_steps(i.max_steps)
+                .h_max(i.h_max);
             solve(&mut method, &system, tf, &y0, &mut grid)
         }
     };
@@ -221,22 +248,30 @@ pub fn integrate<const N: usize>(
     }
 }
 
-fn solve<Y, S, F>(method: &mut S, system: &F, tf: f64, y0: &Y, grid: &mut Grid) -> Result<(), (f64, String)>
+fn solve<Y, S, F>(
+    method: &mut S,
+    system: &F,
+    tf: f64,
+    y0: &Y,
+    grid: &mut Grid,
+) -> Result<(), (f64, String)>
 where
     Y: OdeState<f64> + AsRef<[f64]>,
     S: OrdinaryNumericalMethod<f64, Y> + Interpolation<f64, Y>,
     F: ODE<f64, Y>,
 {
-    solve_ode(method, system, 0.0, tf, y0, grid).map(|_| ()).map_err(|e| {
-        use differential_equations::error::Error as E;
-        match e {
-            E::MaxSteps { t, .. } => (t, MAX_STEPS.into()),
-            E::StepSize { t, .. } => (t, "integrator: step size underflow".into()),
-            E::Stiffness { t, .. } => (t, "integrator: stiffness detected".into()),
-            E::LinearAlgebra { t, msg, .. } => (t, format!("integrator: {msg}")),
-            other => (f64::NAN, format!("integrator: {other:?}")),
-        }
-    })
+    solve_ode(method, system, 0.0, tf, y0, grid)
+        .map(|_| ())
+        .map_err(|e| {
+            use differential_equations::error::Error as E;
+            match e {
+                E::MaxSteps { t, .. } => (t, MAX_STEPS.into()),
+                E::StepSize { t, .. } => (t, "integrator: step size underflow".into()),
+                E::Stiffness { t, .. } => (t, "integrator: stiffness detected".into()),
+                E::LinearAlgebra { t, msg, .. } => (t, format!("integrator: {msg}")),
+                other => (f64::NAN, format!("integrator: {other:?}")),
+            }
+        })
 }
 
 /// The spectral radius of ∂ẏ/∂y of the closed loop at time `t`, state `x` and controller
@@ -251,7 +286,12 @@ pub fn spectral_radius<const N: usize>(
     z: &[f64],
 ) -> f64 {
     let len = 4 * N + z.len() + 1;
-    let system = ClosedLoop { plant, controller, reference, len };
+    let system = ClosedLoop {
+        plant,
+        controller,
+        reference,
+        len,
+    };
     let mut y = vec![0.0; len];
     x.write_to(&mut y);
     y[4 * N..4 * N + z.len()].copy_from_slice(z);
@@ -268,5 +308,9 @@ pub fn spectral_radius<const N: usize>(
             jacobian[(row, col)] = (plus[row] - minus[row]) / (2.0 * h);
         }
     }
-    jacobian.complex_eigenvalues().iter().map(|l| l.norm()).fold(0.0, f64::max)
+    jacobian
+        .complex_eigenvalues()
+        .iter()
+        .map(|l| l.norm())
+        .fold(0.0, f64::max)
 }

@@ -154,7 +154,9 @@ impl Request {
         controller: ControllerKind,
         stiffness: &StiffnessSet,
     ) -> Result<Scenario<N>, ModelError> {
-        let plant = self.description.robot::<N>(self.plane, &stiffness.stiffness)?;
+        let plant = self
+            .description
+            .robot::<N>(self.plane, &stiffness.stiffness)?;
         let gains = Gains::new(&plant, &self.description.gains)?;
         let reference = match self.reference {
             ReferenceKind::Sinusoid => Reference::paper(),
@@ -385,7 +387,10 @@ impl ForDof for Execute<'_> {
                 .into_iter()
                 .map(|row| {
                     let trace = traces.iter().position(|t| t.engine == row.engine);
-                    Row { trace: trace.map(|i| traces.swap_remove(i)), ..row }
+                    Row {
+                        trace: trace.map(|i| traces.swap_remove(i)),
+                        ..row
+                    }
                 })
                 .collect();
             if let Some(m) = mcap {

@@ -57,14 +57,19 @@ impl<const N: usize> HighPass<N> {
         let norm = 1.0 / (1.0 + std::f64::consts::SQRT_2 * k + k * k);
         HighPass {
             b: [norm, -2.0 * norm, norm],
-            a: [2.0 * (k * k - 1.0) * norm, (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm],
+            a: [
+                2.0 * (k * k - 1.0) * norm,
+                (1.0 - std::f64::consts::SQRT_2 * k + k * k) * norm,
+            ],
             x: [first; 2],
             y: [SVector::zeros(); 2],
         }
     }
 
     fn filter(&mut self, x: SVector<f64, N>) -> SVector<f64, N> {
-        let y = x * self.b[0] + self.x[0] * self.b[1] + self.x[1] * self.b[2] - self.y[0] * self.a[0] - self.y[1] * self.a[1];
+        let y = x * self.b[0] + self.x[0] * self.b[1] + self.x[1] * self.b[2]
+            - self.y[0] * self.a[0]
+            - self.y[1] * self.a[1];
         self.x = [x, self.x[0]];
         self.y = [y, self.y[0]];
         y
@@ -144,7 +149,9 @@ impl<const N: usize> Recorder<N> for MetricsRecorder<N> {
         if let Some((t0, u0)) = self.last_u {
             self.variation += (u - u0).abs();
             let period = s.t - t0;
-            let filter = self.high_pass.get_or_insert_with(|| HighPass::new(period, u0));
+            let filter = self
+                .high_pass
+                .get_or_insert_with(|| HighPass::new(period, u0));
             self.high_frequency_energy += filter.filter(u).norm_squared() * period;
         }
         self.last_u = Some((s.t, u));
@@ -155,5 +162,43 @@ impl<const N: usize> Recorder<N> for MetricsRecorder<N> {
             self.lyapunov_residual = Some(self.lyapunov_residual.unwrap_or(0.0).max(residual));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Steady-state gain of the filter for a sinusoid of `hz`, sampled at 1 kHz: √2 × the
+    /// output's RMS over the last 10 s (a whole number of periods).
+    fn gain(hz: f64) -> f64 {
+        let period = 1e-3;
+        let mut filter = HighPass::<1>::new(period, SVector::zeros());
+        let mut sum2 = 0.0;
+        for k in 0..20_000 {
+            let y = filter.filter(SVector::repeat(
+                (2.0 * std::f64::consts::PI * hz * k as f64 * period).sin(),
+            ));
+            if k >= 10_000 {
+                sum2 += y[0] * y[0];
+            }
+        }
+        (2.0 * sum2 / 10_000.0).sqrt()
+    }
+
+    #[test]
+    fn the_high_pass_is_a_second_order_butterworth_at_its_corner() {
+        // −3 dB at the corner, −40 dB/decade below it, flat above it.
+        assert!(
+            (gain(HIGH_PASS_HZ) - std::f64::consts::FRAC_1_SQRT_2).abs() < 2e-3,
+            "{}",
+            gain(HIGH_PASS_HZ)
+        );
+        let low = gain(HIGH_PASS_HZ / 10.0);
+        assert!((low - 1e-2).abs() < 1e-3, "{low}");
+        assert!((gain(100.0) - 1.0).abs() < 1e-3, "{}", gain(100.0));
+        // It starts at rest on its first input: a constant passes as zero.
+        let mut filter = HighPass::<1>::new(1e-3, SVector::repeat(3.0));
+        assert_eq!(filter.filter(SVector::repeat(3.0))[0], 0.0);
     }
 }

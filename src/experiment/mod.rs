@@ -63,7 +63,12 @@ impl Timing {
     /// arm.md's timing in `mode`: control (or output) rate 1 kHz, RK4 steps of at most
     /// 1 ms, the default adaptive integrator.
     pub fn paper(mode: Mode) -> Timing {
-        Timing { mode, rate: 1000.0, max_dt: 1e-3, integrator: Integrator::default() }
+        Timing {
+            mode,
+            rate: 1000.0,
+            max_dt: 1e-3,
+            integrator: Integrator::default(),
+        }
     }
 
     /// Control period, s.

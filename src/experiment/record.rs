@@ -126,17 +126,28 @@ pub struct Trace {
 impl Trace {
     /// An empty trace of `engine`'s samples.
     pub fn new(engine: &'static str) -> Trace {
-        Trace { engine, ..Trace::default() }
+        Trace {
+            engine,
+            ..Trace::default()
+        }
     }
 
     /// (t, series[joint]) points, for a chart.
     pub fn points(&self, series: &[Vec<f64>], joint: usize) -> Vec<(f64, f64)> {
-        self.t.iter().copied().zip(series[joint].iter().copied()).collect()
+        self.t
+            .iter()
+            .copied()
+            .zip(series[joint].iter().copied())
+            .collect()
     }
 
     /// Tracking error q̃1 = q1 − q1d of a joint, rad.
     pub fn tracking_error(&self, joint: usize) -> Vec<f64> {
-        self.q1[joint].iter().zip(&self.q1d[joint]).map(|(q, d)| q - d).collect()
+        self.q1[joint]
+            .iter()
+            .zip(&self.q1d[joint])
+            .map(|(q, d)| q - d)
+            .collect()
     }
 }
 
@@ -146,7 +157,11 @@ impl<const N: usize> Recorder<N> for Trace {
             return Ok(());
         }
         if self.u.is_empty() {
-            (self.u, self.q1, self.q1d) = (vec![Vec::new(); N], vec![Vec::new(); N], vec![Vec::new(); N]);
+            (self.u, self.q1, self.q1d) = (
+                vec![Vec::new(); N],
+                vec![Vec::new(); N],
+                vec![Vec::new(); N],
+            );
         }
         self.t.push(s.t);
         for i in 0..N {

@@ -249,7 +249,12 @@ fn with_closed_loop<const N: usize, R>(
         let start = super::rigid_start(&scenario.start);
         f(&scenario.plant.rigid(), controller.as_ref(), start, "rigid")
     } else {
-        f(&scenario.plant, controller.as_ref(), scenario.start, "analytic")
+        f(
+            &scenario.plant,
+            controller.as_ref(),
+            scenario.start,
+            "analytic",
+        )
     }
 }
 

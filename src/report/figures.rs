@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
-use plotters::prelude::*;
 pub use plotters::prelude::SeriesLabelPosition;
+use plotters::prelude::*;
 
 /// Why a figure could not be drawn or written.
 #[derive(Debug, thiserror::Error)]
@@ -74,7 +74,10 @@ pub struct Panel {
 }
 
 fn error(path: &Path, e: impl std::fmt::Display) -> FigureError {
-    FigureError { path: path.into(), message: e.to_string() }
+    FigureError {
+        path: path.into(),
+        message: e.to_string(),
+    }
 }
 
 /// Range of the finite (and, on a log axis, positive) values, padded.
@@ -88,25 +91,50 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
         return if log { (1e-3, 1.0) } else { (-1.0, 1.0) };
     }
     if log {
-        let (lo, hi) = if hi / lo < 10.0 { (lo / 3.0, hi * 3.0) } else { (lo, hi) };
+        let (lo, hi) = if hi / lo < 10.0 {
+            (lo / 3.0, hi * 3.0)
+        } else {
+            (lo, hi)
+        };
         (lo / 1.3, hi * 1.3)
     } else {
-        let pad = if hi > lo { 0.06 * (hi - lo) } else { 0.5 * lo.abs().max(1e-12) };
+        let pad = if hi > lo {
+            0.06 * (hi - lo)
+        } else {
+            0.5 * lo.abs().max(1e-12)
+        };
         (lo - pad, hi + pad)
     }
 }
 
 /// Draws a grid of charts, `columns` per row, under a title.
-pub fn grid(path: &Path, title: &str, panels: &[Panel], columns: usize, size: (u32, u32)) -> Result<(), FigureError> {
+pub fn grid(
+    path: &Path,
+    title: &str,
+    panels: &[Panel],
+    columns: usize,
+    size: (u32, u32),
+) -> Result<(), FigureError> {
     fonts();
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| error(path, e))?;
     let (head, body) = root.split_vertically(44);
-    head.draw_text(title, &(FONT, 22).into_text_style(&head).color(&BLACK), (16, 12)).map_err(|e| error(path, e))?;
+    head.draw_text(
+        title,
+        &(FONT, 22).into_text_style(&head).color(&BLACK),
+        (16, 12),
+    )
+    .map_err(|e| error(path, e))?;
     let rows = panels.len().div_ceil(columns);
     for (panel, area) in panels.iter().zip(body.split_evenly((rows, columns))) {
-        let xs = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
-        let ys = panel.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
+        let xs = panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.0));
+        let ys = panel
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1));
         let (x0, x1) = range(xs, panel.log_x);
         let (y0, y1) = range(ys, panel.log_y);
         match (panel.log_x, panel.log_y) {
@@ -120,7 +148,12 @@ pub fn grid(path: &Path, title: &str, panels: &[Panel], columns: usize, size: (u
     root.present().map_err(|e| error(path, e))
 }
 
-fn chart<DB, X, Y>(area: &DrawingArea<DB, plotters::coord::Shift>, panel: &Panel, x: X, y: Y) -> Result<(), String>
+fn chart<DB, X, Y>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+    x: X,
+    y: Y,
+) -> Result<(), String>
 where
     DB: DrawingBackend,
     X: AsRangedCoord<Value = f64>,
@@ -148,14 +181,24 @@ where
         .map_err(|e| e.to_string())?;
     for s in &panel.series {
         let color = PALETTE[s.color % PALETTE.len()];
-        let points = s.points.iter().copied().filter(|(x, y)| x.is_finite() && y.is_finite());
+        let points = s
+            .points
+            .iter()
+            .copied()
+            .filter(|(x, y)| x.is_finite() && y.is_finite());
         let drawn = if s.dashed {
-            chart.draw_series(DashedLineSeries::new(points, 6, 4, color.stroke_width(2))).map_err(|e| e.to_string())?
+            chart
+                .draw_series(DashedLineSeries::new(points, 6, 4, color.stroke_width(2)))
+                .map_err(|e| e.to_string())?
         } else {
-            chart.draw_series(LineSeries::new(points, color.stroke_width(2))).map_err(|e| e.to_string())?
+            chart
+                .draw_series(LineSeries::new(points, color.stroke_width(2)))
+                .map_err(|e| e.to_string())?
         };
         if panel.legend.is_some() {
-            drawn.label(&s.label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+            drawn.label(&s.label).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
         }
     }
     if let Some(position) = panel.legend.clone() {
@@ -175,10 +218,20 @@ where
 /// below 1e-13 in magnitude, 0 (the rounding residue of a linear axis's grid).
 pub fn tick(v: f64) -> String {
     if v.abs() < 1e-13 || !v.is_finite() {
-        return if v.is_finite() { "0".into() } else { v.to_string() };
+        return if v.is_finite() {
+            "0".into()
+        } else {
+            v.to_string()
+        };
     }
     let rounded: f64 = format!("{v:.2e}").parse().unwrap_or(v);
-    let trim = |s: String| if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s };
+    let trim = |s: String| {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
     if (1e-3..1e4).contains(&rounded.abs()) {
         let decimals = (2 - rounded.abs().log10().floor() as i32).max(0) as usize;
         trim(format!("{rounded:.decimals$}"))
@@ -191,7 +244,14 @@ pub fn tick(v: f64) -> String {
 
 /// A diagonal matrix as people write it: diag(400, 450).
 pub fn diag(values: &[f64]) -> String {
-    format!("diag({})", values.iter().map(|v| tick(*v)).collect::<Vec<_>>().join(", "))
+    format!(
+        "diag({})",
+        values
+            .iter()
+            .map(|v| tick(*v))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
 }
 
 /// A heat map: `values[row][column]` coloured on a diverging scale of log10 around 1
@@ -209,32 +269,56 @@ pub fn heat_map(
     let longest = rows.iter().map(|r| r.chars().count()).max().unwrap_or(0) as u32;
     let left = 220u32.max(9 * longest + 32);
     let top = 150u32;
-    let size = (left + cell.0 * columns.len() as u32 + 40, top + cell.1 * rows.len() as u32 + 70);
+    let size = (
+        left + cell.0 * columns.len() as u32 + 40,
+        top + cell.1 * rows.len() as u32 + 70,
+    );
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| error(path, e))?;
     let text = |s: u32| (FONT, s).into_text_style(&root).color(&BLACK);
-    root.draw_text(title, &(FONT, 20).into_text_style(&root).color(&BLACK), (16, 12)).map_err(|e| error(path, e))?;
-    root.draw_text(legend, &text(13), (16, 42)).map_err(|e| error(path, e))?;
+    root.draw_text(
+        title,
+        &(FONT, 20).into_text_style(&root).color(&BLACK),
+        (16, 12),
+    )
+    .map_err(|e| error(path, e))?;
+    root.draw_text(legend, &text(13), (16, 42))
+        .map_err(|e| error(path, e))?;
     for (c, name) in columns.iter().enumerate() {
         let x = (left + cell.0 * c as u32 + 8) as i32;
         let style = text(13).transform(FontTransform::Rotate270);
-        root.draw_text(name, &style, (x + 20, (top - 8) as i32)).map_err(|e| error(path, e))?;
+        root.draw_text(name, &style, (x + 20, (top - 8) as i32))
+            .map_err(|e| error(path, e))?;
     }
     for (r, name) in rows.iter().enumerate() {
         let y = (top + cell.1 * r as u32) as i32;
-        root.draw_text(name, &text(14), (16, y + cell.1 as i32 / 2 - 8)).map_err(|e| error(path, e))?;
+        root.draw_text(name, &text(14), (16, y + cell.1 as i32 / 2 - 8))
+            .map_err(|e| error(path, e))?;
         for (c, value) in values[r].iter().enumerate() {
             let x = (left + cell.0 * c as u32) as i32;
             let corners = [(x, y), (x + cell.0 as i32 - 2, y + cell.1 as i32 - 2)];
             let (fill, label) = match value {
                 Some(v) if v.is_finite() && *v > 0.0 => (diverging(v.log10()), format!("{v:.3}")),
-                Some(v) => (RGBColor(60, 60, 60), if v.is_nan() { "diverged".into() } else { format!("{v:.3}") }),
+                Some(v) => (
+                    RGBColor(60, 60, 60),
+                    if v.is_nan() {
+                        "diverged".into()
+                    } else {
+                        format!("{v:.3}")
+                    },
+                ),
                 None => (RGBColor(245, 245, 245), "–".into()),
             };
-            root.draw(&Rectangle::new(corners, fill.filled())).map_err(|e| error(path, e))?;
-            let ink = if value.is_some_and(|v| v.is_nan()) { WHITE } else { BLACK };
+            root.draw(&Rectangle::new(corners, fill.filled()))
+                .map_err(|e| error(path, e))?;
+            let ink = if value.is_some_and(|v| v.is_nan()) {
+                WHITE
+            } else {
+                BLACK
+            };
             let style = (FONT, 14).into_text_style(&root).color(&ink);
-            root.draw_text(&label, &style, (x + 14, y + cell.1 as i32 / 2 - 8)).map_err(|e| error(path, e))?;
+            root.draw_text(&label, &style, (x + 14, y + cell.1 as i32 / 2 - 8))
+                .map_err(|e| error(path, e))?;
         }
     }
     root.present().map_err(|e| error(path, e))
@@ -245,8 +329,39 @@ fn diverging(x: f64) -> RGBColor {
     let t = (x / 2.0).clamp(-1.0, 1.0);
     let mix = |a: f64, b: f64, w: f64| (a + (b - a) * w).round() as u8;
     if t < 0.0 {
-        RGBColor(mix(255.0, 59.0, -t), mix(255.0, 110.0, -t), mix(255.0, 200.0, -t))
+        RGBColor(
+            mix(255.0, 59.0, -t),
+            mix(255.0, 110.0, -t),
+            mix(255.0, 200.0, -t),
+        )
     } else {
-        RGBColor(mix(255.0, 214.0, t), mix(255.0, 45.0, t), mix(255.0, 40.0, t))
+        RGBColor(
+            mix(255.0, 214.0, t),
+            mix(255.0, 45.0, t),
+            mix(255.0, 40.0, t),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn ticks_carry_three_significant_digits_and_no_trailing_zeros() {
+        for (v, text) in [
+            (0.0, "0"),
+            (3e-17, "0"),
+            (0.5, "0.5"),
+            (1000.0, "1000"),
+            (2530.4, "2530"),
+            (0.001234, "0.00123"),
+            (1e5, "1e5"),
+            (2.53e4, "2.53e4"),
+            (-1.5e-6, "-1.5e-6"),
+            (f64::INFINITY, "inf"),
+        ] {
+            assert_eq!(tick(v), text, "{v}");
+        }
     }
 }

@@ -12,7 +12,10 @@ pub struct Table {
 impl Table {
     /// A table with these column names.
     pub fn new(header: &[&str]) -> Table {
-        Table { header: header.iter().map(|s| s.to_string()).collect(), rows: Vec::new() }
+        Table {
+            header: header.iter().map(|s| s.to_string()).collect(),
+            rows: Vec::new(),
+        }
     }
 
     /// Appends a row.
@@ -25,7 +28,13 @@ impl Table {
     pub fn markdown(&self) -> String {
         let line = |cells: &[String]| format!("| {} |\n", cells.join(" | "));
         let mut out = line(&self.header);
-        out.push_str(&line(&self.header.iter().map(|_| "---".to_string()).collect::<Vec<_>>()));
+        out.push_str(&line(
+            &self
+                .header
+                .iter()
+                .map(|_| "---".to_string())
+                .collect::<Vec<_>>(),
+        ));
         for row in &self.rows {
             out.push_str(&line(row));
         }
@@ -35,9 +44,18 @@ impl Table {
     /// CSV (RFC 4180 quoting where a cell needs it).
     pub fn csv(&self) -> String {
         let quote = |c: &String| {
-            if c.contains([',', '"', '\n']) { format!("\"{}\"", c.replace('"', "\"\"")) } else { c.clone() }
+            if c.contains([',', '"', '\n']) {
+                format!("\"{}\"", c.replace('"', "\"\""))
+            } else {
+                c.clone()
+            }
         };
-        let line = |cells: &[String]| format!("{}\n", cells.iter().map(quote).collect::<Vec<_>>().join(","));
+        let line = |cells: &[String]| {
+            format!(
+                "{}\n",
+                cells.iter().map(quote).collect::<Vec<_>>().join(",")
+            )
+        };
         let mut out = line(&self.header);
         for row in &self.rows {
             out.push_str(&line(row));
@@ -48,5 +66,9 @@ impl Table {
 
 /// A number in scientific notation with 4 significant digits, or the status in its place.
 pub fn sci(v: f64) -> String {
-    if v.is_finite() { format!("{v:.3e}") } else { "–".into() }
+    if v.is_finite() {
+        format!("{v:.3e}")
+    } else {
+        "–".into()
+    }
 }

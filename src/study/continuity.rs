@@ -24,10 +24,12 @@ use nalgebra::{DMatrix, DVector, SVector};
 use super::{Setup, StudyError, log_slope, paper_order, write};
 use crate::control::{Controller, ControllerKind};
 use crate::engine::continuous::MAX_STEPS;
-use crate::experiment::{self, ForDof, Mode, Recorder, Scenario, Timing, Trace, dispatch, fastest_rate};
+use crate::experiment::{
+    self, ForDof, Mode, Recorder, Scenario, Timing, Trace, dispatch, fastest_rate,
+};
 use crate::reference::Reference;
 use crate::report::Row;
-use crate::report::figures::{self, Panel, SeriesLabelPosition, Series};
+use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
 use crate::robot::description::StiffnessSet;
 use crate::robot::{FlexibleJointRobot, Plant, State};
@@ -53,7 +55,14 @@ pub struct Options {
 
 impl Default for Options {
     fn default() -> Options {
-        Options { points: 31, k_max: 1e5, step_budget: 2000, max_horizon: 10.0, samples: 4000, fit_from: 100.0 }
+        Options {
+            points: 31,
+            k_max: 1e5,
+            step_budget: 2000,
+            max_horizon: 10.0,
+            samples: 4000,
+            fit_from: 100.0,
+        }
     }
 }
 
@@ -65,12 +74,16 @@ impl Options {
     /// The stiffness factors k.
     pub fn factors(&self) -> Vec<f64> {
         let n = self.points.max(2);
-        (0..n).map(|i| self.k_max.powf(i as f64 / (n - 1) as f64)).collect()
+        (0..n)
+            .map(|i| self.k_max.powf(i as f64 / (n - 1) as f64))
+            .collect()
     }
 
     /// Expected horizon and output rate for a loop whose fastest rate is `rho`.
     fn timing(&self, rho: f64) -> (f64, f64) {
-        let horizon = self.max_horizon.min(self.step_budget as f64 * STEP_PER_FASTEST_TIME / rho);
+        let horizon = self
+            .max_horizon
+            .min(self.step_budget as f64 * STEP_PER_FASTEST_TIME / rho);
         let rate = 1000.0f64.max(self.samples as f64 / horizon);
         (horizon, rate)
     }
@@ -157,12 +170,26 @@ struct Item {
 
 /// Runs the sweep from `base` (the last of the model's stiffness sets, K = diag(400, 450)
 /// for the default arm, when `None`).
-pub fn run(setup: &Setup, base: Option<StiffnessSet>, options: &Options) -> Result<Continuity, StudyError> {
+pub fn run(
+    setup: &Setup,
+    base: Option<StiffnessSet>,
+    options: &Options,
+) -> Result<Continuity, StudyError> {
     let base = match base {
         Some(b) => b,
-        None => setup.stiffness_sets().pop().ok_or_else(|| StudyError::Options("the model has no stiffness set".into()))?,
+        None => setup
+            .stiffness_sets()
+            .pop()
+            .ok_or_else(|| StudyError::Options("the model has no stiffness set".into()))?,
     };
-    dispatch(setup.description.dof(), Sweep { setup, base, options })
+    dispatch(
+        setup.description.dof(),
+        Sweep {
+            setup,
+            base,
+            options,
+        },
+    )
 }
 
 struct Sweep<'a> {
@@ -173,12 +200,24 @@ struct Sweep<'a> {
 
 impl Sweep<'_> {
     fn set(&self, k: f64) -> StiffnessSet {
-        StiffnessSet { name: format!("k={k:.4e}"), stiffness: self.base.stiffness.iter().map(|s| s * k).collect() }
+        StiffnessSet {
+            name: format!("k={k:.4e}"),
+            stiffness: self.base.stiffness.iter().map(|s| s * k).collect(),
+        }
     }
 
-    fn scenario<const N: usize>(&self, controller: ControllerKind, k: f64) -> Result<Scenario<N>, StudyError> {
+    fn scenario<const N: usize>(
+        &self,
+        controller: ControllerKind,
+        k: f64,
+    ) -> Result<Scenario<N>, StudyError> {
         let set = self.set(k);
-        let request = self.setup.request(vec![controller], vec![set.clone()], Timing::paper(Mode::Continuous), self.options.max_horizon);
+        let request = self.setup.request(
+            vec![controller],
+            vec![set.clone()],
+            Timing::paper(Mode::Continuous),
+            self.options.max_horizon,
+        );
         Ok(request.scenario::<N>(controller, &set)?)
     }
 
@@ -190,11 +229,30 @@ impl Sweep<'_> {
             for controller in paper_order() {
                 let rho = fastest_rate(&self.scenario::<N>(controller, k)?);
                 let (horizon, rate) = self.options.timing(rho);
-                let item = Item { k, controller, start: Start::Paper, rho, horizon, rate, keep: false };
+                let item = Item {
+                    k,
+                    controller,
+                    start: Start::Paper,
+                    rho,
+                    horizon,
+                    rate,
+                    keep: false,
+                };
                 if controller == ControllerKind::Passivity {
-                    items.push(Item { keep: true, ..item.clone() });
-                    items.push(Item { start: Start::SlowManifold, keep: true, ..item.clone() });
-                    items.push(Item { controller: ControllerKind::SlotineLi, keep: true, ..item });
+                    items.push(Item {
+                        keep: true,
+                        ..item.clone()
+                    });
+                    items.push(Item {
+                        start: Start::SlowManifold,
+                        keep: true,
+                        ..item.clone()
+                    });
+                    items.push(Item {
+                        controller: ControllerKind::SlotineLi,
+                        keep: true,
+                        ..item
+                    });
                 } else {
                     items.push(item);
                 }
@@ -217,11 +275,22 @@ impl Sweep<'_> {
         if item.start == Start::SlowManifold {
             scenario.start = slow_manifold_start(&scenario);
         }
-        let engine = if item.controller.is_rigid() { "rigid" } else { "analytic" };
+        let engine = if item.controller.is_rigid() {
+            "rigid"
+        } else {
+            "analytic"
+        };
         let mut trace = Trace::new(engine);
         let recorder: &mut dyn Recorder<N> = if item.keep { &mut trace } else { &mut () };
         let outcome = experiment::run(&scenario, recorder)?;
-        let row = Row::new(item.controller, &self.set(item.k), self.setup.plane, &scenario.timing, item.horizon, outcome);
+        let row = Row::new(
+            item.controller,
+            &self.set(item.k),
+            self.setup.plane,
+            &scenario.timing,
+            item.horizon,
+            outcome,
+        );
         Ok((row, item.keep.then_some(trace)))
     }
 }
@@ -231,7 +300,9 @@ impl ForDof for Sweep<'_> {
 
     fn call<const N: usize>(self) -> Self::Output {
         let items = self.items::<N>()?;
-        let results = self.setup.parallel("continuity", &items, |item| self.run_item::<N>(item));
+        let results = self
+            .setup
+            .parallel("continuity", &items, |item| self.run_item::<N>(item));
         let mut done: Vec<(Item, Row, Option<Trace>)> = Vec::with_capacity(items.len());
         for (item, result) in items.into_iter().zip(results) {
             let (row, trace) = result?;
@@ -250,20 +321,48 @@ impl ForDof for Sweep<'_> {
                 let gap_to_rigid = trace.zip(baseline).map(|(t, b)| max_gap(&t, b));
                 let budget_used = row.diverged_signal.as_deref() == Some(MAX_STEPS);
                 let (horizon, row) = match budget_used {
-                    true => (row.metrics.end_time, Row { status: "completed", diverged_at: None, diverged_signal: None, ..row }),
+                    true => (
+                        row.metrics.end_time,
+                        Row {
+                            status: "completed",
+                            diverged_at: None,
+                            diverged_signal: None,
+                            ..row
+                        },
+                    ),
                     false => (item.horizon, row),
                 };
-                Point { k: item.k, controller: item.controller, start: item.start, fastest_rate: item.rho, horizon, budget_used, row, gap_to_rigid }
+                Point {
+                    k: item.k,
+                    controller: item.controller,
+                    start: item.start,
+                    fastest_rate: item.rho,
+                    horizon,
+                    budget_used,
+                    row,
+                    gap_to_rigid,
+                }
             })
             .collect();
-        Ok(Continuity { base: self.base, options: self.options.clone(), points })
+        Ok(Continuity {
+            base: self.base,
+            options: self.options.clone(),
+            points,
+        })
     }
 }
 
 /// max over the common samples of ‖u_a − u_b‖∞, N·m.
 fn max_gap(a: &Trace, b: &Trace) -> f64 {
     let n = a.t.len().min(b.t.len());
-    (0..n).map(|k| a.u.iter().zip(&b.u).map(|(ua, ub)| (ua[k] - ub[k]).abs()).fold(0.0, f64::max)).fold(0.0, f64::max)
+    (0..n)
+        .map(|k| {
+            a.u.iter()
+                .zip(&b.u)
+                .map(|(ua, ub)| (ua[k] - ub[k]).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
 }
 
 /// The scenario's start with the motors moved onto the slow manifold of its (static) law:
@@ -272,14 +371,29 @@ fn max_gap(a: &Trace, b: &Trace) -> f64 {
 /// order. Newton's method on (q2, q̇2), the loop being nearly affine in them.
 pub fn slow_manifold_start<const N: usize>(scenario: &Scenario<N>) -> State<N> {
     let controller = scenario.controller.build(&scenario.model, &scenario.gains);
-    debug_assert_eq!(controller.state_len(), 0, "the slow manifold start is for static laws");
+    debug_assert_eq!(
+        controller.state_len(),
+        0,
+        "the slow manifold start is for static laws"
+    );
     let residual = |w: &DVector<f64>| {
         let mut x = scenario.start;
         x.q2 = SVector::from_fn(|i, _| w[i]);
         x.dq2 = SVector::from_fn(|i, _| w[N + i]);
-        deflection_residual(&scenario.plant, controller.as_ref(), &scenario.reference, &x)
+        deflection_residual(
+            &scenario.plant,
+            controller.as_ref(),
+            &scenario.reference,
+            &x,
+        )
     };
-    let mut w = DVector::from_fn(2 * N, |i, _| if i < N { scenario.start.q2[i] } else { scenario.start.dq2[i - N] });
+    let mut w = DVector::from_fn(2 * N, |i, _| {
+        if i < N {
+            scenario.start.q2[i]
+        } else {
+            scenario.start.dq2[i - N]
+        }
+    });
     for _ in 0..8 {
         let f = residual(&w);
         let mut jacobian = DMatrix::zeros(2 * N, 2 * N);
@@ -291,13 +405,19 @@ pub fn slow_manifold_start<const N: usize>(scenario: &Scenario<N>) -> State<N> {
             shifted[col] += h;
             jacobian.set_column(col, &((residual(&shifted) - &f) / h));
         }
-        let Some(step) = jacobian.lu().solve(&f) else { break };
+        let Some(step) = jacobian.lu().solve(&f) else {
+            break;
+        };
         w -= &step;
         if step.amax() <= 1e-15 * w.amax().max(1.0) {
             break;
         }
     }
-    State { q2: SVector::from_fn(|i, _| w[i]), dq2: SVector::from_fn(|i, _| w[N + i]), ..scenario.start }
+    State {
+        q2: SVector::from_fn(|i, _| w[i]),
+        dq2: SVector::from_fn(|i, _| w[N + i]),
+        ..scenario.start
+    }
 }
 
 /// (φ̈, φ⃛ / ω₀) at t = 0 for the deflection φ = q2 − q1 of the closed loop, φ⃛ by a central
@@ -308,14 +428,17 @@ fn deflection_residual<const N: usize>(
     reference: &Reference<N>,
     x: &State<N>,
 ) -> DVector<f64> {
-    let flow = |t: f64, x: &State<N>| plant.derivative(x, &controller.control(&reference.jet(t), x, &[], &mut []).u);
+    let flow = |t: f64, x: &State<N>| {
+        plant.derivative(x, &controller.control(&reference.jet(t), x, &[], &mut []).u)
+    };
     let acceleration = |t: f64, x: &State<N>| {
         let d = flow(t, x);
         d.dq2 - d.dq1
     };
     let h = 1e-6;
     let f = flow(0.0, x);
-    let jerk = (acceleration(h, &x.add_scaled(h, &f)) - acceleration(-h, &x.add_scaled(-h, &f))) / (2.0 * h);
+    let jerk = (acceleration(h, &x.add_scaled(h, &f)) - acceleration(-h, &x.add_scaled(-h, &f)))
+        / (2.0 * h);
     let a = acceleration(0.0, x);
     DVector::from_fn(2 * N, |i, _| if i < N { a[i] } else { jerk[i - N] / 1e3 })
 }
@@ -323,7 +446,10 @@ fn deflection_residual<const N: usize>(
 impl Continuity {
     /// The points of one law and start, in k order.
     pub fn series(&self, controller: ControllerKind, start: Start) -> Vec<&Point> {
-        self.points.iter().filter(|p| p.controller == controller && p.start == start).collect()
+        self.points
+            .iter()
+            .filter(|p| p.controller == controller && p.start == start)
+            .collect()
     }
 
     /// The (law, start) pairs of the sweep, in the paper's order.
@@ -356,7 +482,12 @@ impl Continuity {
                     .filter_map(|p| value(p).map(|v| (p.k, v)))
                     .collect();
                 if !points.is_empty() {
-                    fits.push(Fit { controller, start, measure, exponent: log_slope(&points) });
+                    fits.push(Fit {
+                        controller,
+                        start,
+                        measure,
+                        exponent: log_slope(&points),
+                    });
                 }
             }
         }
@@ -365,13 +496,20 @@ impl Continuity {
 
     /// The exponent fitted for a law, start and measure.
     pub fn exponent(&self, controller: ControllerKind, start: Start, measure: &str) -> Option<f64> {
-        self.fits().into_iter().find(|f| f.controller == controller && f.start == start && f.measure == measure)?.exponent
+        self.fits()
+            .into_iter()
+            .find(|f| f.controller == controller && f.start == start && f.measure == measure)?
+            .exponent
     }
 
     fn label(controller: ControllerKind, start: Start) -> String {
         match start {
             Start::Paper => format!("{} {}", controller.equation(), controller.name()),
-            Start::SlowManifold => format!("{} {}, slow start", controller.equation(), controller.name()),
+            Start::SlowManifold => format!(
+                "{} {}, slow start",
+                controller.equation(),
+                controller.name()
+            ),
         }
     }
 
@@ -381,8 +519,20 @@ impl Continuity {
         let png = setup.file("continuity.png")?;
         self.figure(&png)?;
         let mut runs = Table::new(&[
-            "controller", "equation", "start", "k", "K", "fastest rate (1/s)", "horizon (s)", "status", "peak |u| (N·m)",
-            "Σ|Δu|/T (N·m/s)", "HF energy/T (N²·m²)", "rms |q̃1| (rad)", "final |q̃1| (rad)", "max ‖u − u_SL‖ (N·m)",
+            "controller",
+            "equation",
+            "start",
+            "k",
+            "K",
+            "fastest rate (1/s)",
+            "horizon (s)",
+            "status",
+            "peak |u| (N·m)",
+            "Σ|Δu|/T (N·m/s)",
+            "HF energy/T (N²·m²)",
+            "rms |q̃1| (rad)",
+            "final |q̃1| (rad)",
+            "max ‖u − u_SL‖ (N·m)",
         ]);
         for p in &self.points {
             runs.push(vec![
@@ -390,7 +540,11 @@ impl Continuity {
                 p.controller.equation().into(),
                 format!("{:?}", p.start).to_lowercase(),
                 sci(p.k),
-                format!("{:?}", p.row.stiffness.iter().map(|s| sci(*s)).collect::<Vec<_>>()).replace('"', ""),
+                format!(
+                    "{:?}",
+                    p.row.stiffness.iter().map(|s| sci(*s)).collect::<Vec<_>>()
+                )
+                .replace('"', ""),
                 sci(p.fastest_rate),
                 sci(p.horizon),
                 p.row.status.into(),
@@ -402,7 +556,12 @@ impl Continuity {
                 p.gap_to_rigid.map_or(String::new(), sci),
             ]);
         }
-        let mut fits = Table::new(&["controller", "start", "measure", "exponent p (measure ∝ k^p)"]);
+        let mut fits = Table::new(&[
+            "controller",
+            "start",
+            "measure",
+            "exponent p (measure ∝ k^p)",
+        ]);
         for f in self.fits() {
             fits.push(vec![
                 Self::label(f.controller, f.start),
@@ -416,9 +575,17 @@ impl Continuity {
             .into_iter()
             .filter_map(|(c, s)| {
                 let series = self.series(c, s);
-                let first = series.iter().find(|p| p.horizon < self.options.max_horizon)?;
+                let first = series
+                    .iter()
+                    .find(|p| p.horizon < self.options.max_horizon)?;
                 let last = series.last()?;
-                Some(format!("- {}: from k = {} (T = {} s at k = {})", Self::label(c, s), sci(first.k), sci(last.horizon), sci(last.k)))
+                Some(format!(
+                    "- {}: from k = {} (T = {} s at k = {})",
+                    Self::label(c, s),
+                    sci(first.k),
+                    sci(last.horizon),
+                    sci(last.k)
+                ))
             })
             .collect();
         let md = setup.file("continuity.md")?;
@@ -443,7 +610,11 @@ impl Continuity {
             k_max = sci(self.options.k_max),
             budget = self.options.step_budget,
             max_horizon = self.options.max_horizon,
-            shortened = if shortened.is_empty() { "- none".to_string() } else { shortened.join("\n") },
+            shortened = if shortened.is_empty() {
+                "- none".to_string()
+            } else {
+                shortened.join("\n")
+            },
             fit_from = sci(self.options.fit_from),
             fits = fits.markdown(),
             runs = runs.markdown()
@@ -456,21 +627,31 @@ impl Continuity {
 
     fn figure(&self, path: &std::path::Path) -> Result<(), StudyError> {
         let curves = self.curves();
-        let series = |value: &dyn Fn(&Point) -> Option<f64>, only: &dyn Fn(ControllerKind, Start) -> bool| -> Vec<Series> {
+        let series = |value: &dyn Fn(&Point) -> Option<f64>,
+                      only: &dyn Fn(ControllerKind, Start) -> bool|
+         -> Vec<Series> {
             curves
                 .iter()
                 .enumerate()
                 .filter(|(_, (c, s))| only(*c, *s))
                 .map(|(i, &(c, s))| Series {
                     label: Self::label(c, s),
-                    points: self.series(c, s).into_iter().filter(|p| !p.row.diverged()).filter_map(|p| value(p).map(|v| (p.k, v))).collect(),
+                    points: self
+                        .series(c, s)
+                        .into_iter()
+                        .filter(|p| !p.row.diverged())
+                        .filter_map(|p| value(p).map(|v| (p.k, v)))
+                        .collect(),
                     color: i,
                     dashed: s == Start::SlowManifold,
                 })
                 .collect()
         };
         let paper = |_: ControllerKind, s: Start| s == Start::Paper;
-        let panel = |title: &str, y: &str, series: Vec<Series>, legend: Option<SeriesLabelPosition>| Panel {
+        let panel = |title: &str,
+                     y: &str,
+                     series: Vec<Series>,
+                     legend: Option<SeriesLabelPosition>| Panel {
             title: title.into(),
             x_label: "stiffness factor k (K = k·K₀)".into(),
             y_label: y.into(),
@@ -485,23 +666,62 @@ impl Continuity {
             // Reference slopes through half the first point, so that they run beside the data.
             let slope = |e: f64, label: &str, anchor: (f64, f64)| Series {
                 label: label.into(),
-                points: ks.iter().map(|k| (*k, 0.5 * anchor.1 * (k / anchor.0).powf(e))).collect(),
+                points: ks
+                    .iter()
+                    .map(|k| (*k, 0.5 * anchor.1 * (k / anchor.0).powf(e)))
+                    .collect(),
                 color: 7,
                 dashed: true,
             };
-            let slow = gap.get(1).and_then(|s| s.points.first().copied()).unwrap_or(p);
+            let slow = gap
+                .get(1)
+                .and_then(|s| s.points.first().copied())
+                .unwrap_or(p);
             gap.push(slope(-0.5, "∝ k^(−1/2)", p));
             gap.push(slope(-1.0, "∝ k^(−1)", slow));
         }
         let panels = [
-            panel("(a) peak |u|", "peak |u_i| (N·m)", series(&|p| Some(p.row.peak_torque), &paper), Some(SeriesLabelPosition::UpperLeft)),
-            panel("(b) total variation of u per second", "Σ|Δu| / T (N·m/s)", series(&|p| Some(p.variation_rate()), &paper), None),
-            panel("(c) high-frequency energy of u per second", "∫|u_hp|² dt / T (N²·m²)", series(&|p| Some(p.high_frequency_rate()), &paper), None),
-            panel("(d) fastest rate of the closed loop at the start", "spectral radius ρ (1/s)", series(&|p| Some(p.fastest_rate), &paper), None),
-            panel("(e) (28) against rigid Slotine–Li", "max ‖u₂₈ − u_SL‖∞ (N·m)", gap, Some(SeriesLabelPosition::UpperRight)),
-            panel("(f) horizon simulated (step budget)", "T (s)", series(&|p| Some(p.horizon), &paper), None),
+            panel(
+                "(a) peak |u|",
+                "peak |u_i| (N·m)",
+                series(&|p| Some(p.row.peak_torque), &paper),
+                Some(SeriesLabelPosition::UpperLeft),
+            ),
+            panel(
+                "(b) total variation of u per second",
+                "Σ|Δu| / T (N·m/s)",
+                series(&|p| Some(p.variation_rate()), &paper),
+                None,
+            ),
+            panel(
+                "(c) high-frequency energy of u per second",
+                "∫|u_hp|² dt / T (N²·m²)",
+                series(&|p| Some(p.high_frequency_rate()), &paper),
+                None,
+            ),
+            panel(
+                "(d) fastest rate of the closed loop at the start",
+                "spectral radius ρ (1/s)",
+                series(&|p| Some(p.fastest_rate), &paper),
+                None,
+            ),
+            panel(
+                "(e) (28) against rigid Slotine–Li",
+                "max ‖u₂₈ − u_SL‖∞ (N·m)",
+                gap,
+                Some(SeriesLabelPosition::UpperRight),
+            ),
+            panel(
+                "(f) horizon simulated (step budget)",
+                "T (s)",
+                series(&|p| Some(p.horizon), &paper),
+                None,
+            ),
         ];
-        let title = format!("Continuity in K: K = k·K₀, K₀ = {} N·m/rad (continuous time)", figures::diag(&self.base.stiffness));
+        let title = format!(
+            "Continuity in K: K = k·K₀, K₀ = {} N·m/rad (continuous time)",
+            figures::diag(&self.base.stiffness)
+        );
         Ok(figures::grid(path, &title, &panels, 2, (1500, 1650))?)
     }
 }

@@ -77,8 +77,10 @@ pub struct Setup {
 impl Setup {
     /// The output folder, created.
     pub fn folder(&self) -> Result<&Path, StudyError> {
-        std::fs::create_dir_all(&self.out)
-            .map_err(|cause| StudyError::Write { path: self.out.clone(), cause })?;
+        std::fs::create_dir_all(&self.out).map_err(|cause| StudyError::Write {
+            path: self.out.clone(),
+            cause,
+        })?;
         Ok(&self.out)
     }
 
@@ -122,10 +124,19 @@ impl Setup {
     }
 
     /// Runs `f` over `items` in parallel, in order, with a progress bar labelled `what`.
-    pub fn parallel<T: Sync, R: Send>(&self, what: &str, items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    pub fn parallel<T: Sync, R: Send>(
+        &self,
+        what: &str,
+        items: &[T],
+        f: impl Fn(&T) -> R + Sync,
+    ) -> Vec<R> {
         let bar = ProgressBar::with_draw_target(
             Some(items.len() as u64),
-            if self.progress && std::io::stderr().is_terminal() { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() },
+            if self.progress && std::io::stderr().is_terminal() {
+                ProgressDrawTarget::stderr()
+            } else {
+                ProgressDrawTarget::hidden()
+            },
         );
         bar.set_style(
             ProgressStyle::with_template("{prefix:>12} [{bar:30}] {pos}/{len} {elapsed}")
@@ -156,19 +167,28 @@ pub fn paper_order() -> Vec<ControllerKind> {
         ControllerKind::Decoupling,
         ControllerKind::Passivity,
     ];
-    let rest = ControllerKind::ALL.into_iter().filter(|k| !k.is_rigid() && !first.contains(k));
+    let rest = ControllerKind::ALL
+        .into_iter()
+        .filter(|k| !k.is_rigid() && !first.contains(k));
     first.into_iter().chain(rest).collect()
 }
 
 /// Least-squares slope of log y against log x over the points with y > 0: the growth
 /// exponent of y ∝ x^p.
 pub fn log_slope(points: &[(f64, f64)]) -> Option<f64> {
-    let logs: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0).map(|(x, y)| (x.ln(), y.ln())).collect();
+    let logs: Vec<(f64, f64)> = points
+        .iter()
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+        .map(|(x, y)| (x.ln(), y.ln()))
+        .collect();
     if logs.len() < 2 {
         return None;
     }
     let n = logs.len() as f64;
-    let (mx, my) = (logs.iter().map(|p| p.0).sum::<f64>() / n, logs.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mx, my) = (
+        logs.iter().map(|p| p.0).sum::<f64>() / n,
+        logs.iter().map(|p| p.1).sum::<f64>() / n,
+    );
     let sxx: f64 = logs.iter().map(|p| (p.0 - mx).powi(2)).sum();
     let sxy: f64 = logs.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     (sxx > 0.0).then(|| sxy / sxx)
@@ -176,5 +196,8 @@ pub fn log_slope(points: &[(f64, f64)]) -> Option<f64> {
 
 /// Writes a text file in the output folder.
 pub fn write(path: &Path, text: &str) -> Result<(), StudyError> {
-    std::fs::write(path, text).map_err(|cause| StudyError::Write { path: path.into(), cause })
+    std::fs::write(path, text).map_err(|cause| StudyError::Write {
+        path: path.into(),
+        cause,
+    })
 }

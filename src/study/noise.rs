@@ -63,14 +63,24 @@ type Measure = fn(&Row) -> f64;
 /// The roughness measures: name, unit, value.
 const MEASURES: [(&str, &str, Measure); 2] = [
     ("Σ|Δu|", "N·m", |r| r.torque_variation),
-    ("HF energy", "N²·m²·s", |r| r.metrics.high_frequency_energy),
+    ("HF energy", "N²·m²·s", |r| {
+        r.metrics.high_frequency_energy
+    }),
 ];
 
 /// Runs the study on the model's stiffness sets, one campaign per level.
 pub fn run(setup: &Setup, options: &Options) -> Result<Noise, StudyError> {
-    let timing = Timing { rate: options.rate, ..Timing::paper(Mode::Sampled) };
+    let timing = Timing {
+        rate: options.rate,
+        ..Timing::paper(Mode::Sampled)
+    };
     let campaigns = setup.parallel("noise", &options.levels, |&sigma| {
-        let mut request = setup.request(options.controllers.clone(), setup.stiffness_sets(), timing, options.duration);
+        let mut request = setup.request(
+            options.controllers.clone(),
+            setup.stiffness_sets(),
+            timing,
+            options.duration,
+        );
         request.seed = options.seed;
         if sigma > 0.0 {
             request.effects = vec![Effect::Noise(sigma)];
@@ -81,7 +91,10 @@ pub fn run(setup: &Setup, options: &Options) -> Result<Noise, StudyError> {
     for (&sigma, rows) in options.levels.iter().zip(campaigns) {
         runs.extend(rows?.into_iter().map(|r| (sigma, r)));
     }
-    Ok(Noise { options: options.clone(), runs })
+    Ok(Noise {
+        options: options.clone(),
+        runs,
+    })
 }
 
 impl Noise {
@@ -96,13 +109,25 @@ impl Noise {
 
     /// The growth exponent p of `measure` − its noiseless value ∝ σ^p over the noisy
     /// levels of completed runs, and the increase at the largest level.
-    pub fn growth(&self, controller: ControllerKind, set: &str, measure: Measure) -> (Option<f64>, Option<f64>) {
+    pub fn growth(
+        &self,
+        controller: ControllerKind,
+        set: &str,
+        measure: Measure,
+    ) -> (Option<f64>, Option<f64>) {
         let series = self.series(controller, set);
-        let Some(base) = series.iter().find(|(s, r)| *s == 0.0 && !r.diverged()).map(|(_, r)| measure(r)) else {
+        let Some(base) = series
+            .iter()
+            .find(|(s, r)| *s == 0.0 && !r.diverged())
+            .map(|(_, r)| measure(r))
+        else {
             return (None, None);
         };
-        let points: Vec<(f64, f64)> =
-            series.iter().filter(|(s, r)| *s > 0.0 && !r.diverged()).map(|(s, r)| (*s, measure(r) - base)).collect();
+        let points: Vec<(f64, f64)> = series
+            .iter()
+            .filter(|(s, r)| *s > 0.0 && !r.diverged())
+            .map(|(s, r)| (*s, measure(r) - base))
+            .collect();
         (log_slope(&points), points.last().map(|p| p.1))
     }
 
@@ -111,8 +136,16 @@ impl Noise {
         let o = &self.options;
         let sets = setup.stiffness_sets();
         let mut runs = Table::new(&[
-            "controller", "equation", "K", "σ (rad)", "status", "Σ|Δu| (N·m)", "HF energy (N²·m²·s)", "rms |q̃1| (rad)",
-            "final |q̃1| (rad)", "peak |u| (N·m)",
+            "controller",
+            "equation",
+            "K",
+            "σ (rad)",
+            "status",
+            "Σ|Δu| (N·m)",
+            "HF energy (N²·m²·s)",
+            "rms |q̃1| (rad)",
+            "final |q̃1| (rad)",
+            "peak |u| (N·m)",
         ]);
         for (sigma, r) in &self.runs {
             runs.push(vec![
@@ -140,7 +173,11 @@ impl Noise {
         ]);
         for set in &sets {
             for &c in &o.controllers {
-                let mut row = vec![c.name().into(), c.equation().into(), figures::diag(&set.stiffness)];
+                let mut row = vec![
+                    c.name().into(),
+                    c.equation().into(),
+                    figures::diag(&set.stiffness),
+                ];
                 for (_, _, measure) in MEASURES {
                     let (p, increase) = self.growth(c, &set.name, measure);
                     row.push(p.map_or("–".into(), |p| format!("{p:.2}")));
@@ -198,8 +235,17 @@ impl Noise {
                 });
             }
         }
-        let title = format!("Noise sensitivity: torque roughness against measurement noise ({} Hz, diverged runs omitted)", figures::tick(o.rate));
-        figures::grid(&png, &title, &panels, 2, (1500, 560 * sets.len() as u32 + 60))?;
+        let title = format!(
+            "Noise sensitivity: torque roughness against measurement noise ({} Hz, diverged runs omitted)",
+            figures::tick(o.rate)
+        );
+        figures::grid(
+            &png,
+            &title,
+            &panels,
+            2,
+            (1500, 560 * sets.len() as u32 + 60),
+        )?;
         Ok(vec![png, md, csv])
     }
 }

@@ -21,15 +21,26 @@ pub const DURATION: f64 = 10.0;
 /// The laws of the comparison: the rigid baseline, then the flexible laws in the
 /// paper's panel order.
 pub fn controllers() -> Vec<ControllerKind> {
-    std::iter::once(ControllerKind::SlotineLi).chain(paper_order()).collect()
+    std::iter::once(ControllerKind::SlotineLi)
+        .chain(paper_order())
+        .collect()
 }
 
 /// Runs the comparison on the model's stiffness sets; with `mcap`, records it to
 /// `paper.mcap` in the study's folder. Rows keep their traces.
 pub fn run(setup: &Setup, mcap: bool) -> Result<Vec<Row>, StudyError> {
-    let mut request = setup.request(controllers(), setup.stiffness_sets(), Timing::paper(Mode::Continuous), DURATION);
+    let mut request = setup.request(
+        controllers(),
+        setup.stiffness_sets(),
+        Timing::paper(Mode::Continuous),
+        DURATION,
+    );
     request.traces = true;
-    request.mcap = if mcap { Some(setup.file("paper.mcap")?) } else { None };
+    request.mcap = if mcap {
+        Some(setup.file("paper.mcap")?)
+    } else {
+        None
+    };
     Ok(campaign::execute(&request)?)
 }
 
@@ -44,7 +55,10 @@ pub fn write_outputs(setup: &Setup, rows: &[Row]) -> Result<Vec<PathBuf>, StudyE
             4 + i,
             figures::diag(&set.stiffness)
         );
-        let of_set: Vec<&Row> = rows.iter().filter(|r| r.stiffness_set == set.name).collect();
+        let of_set: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.stiffness_set == set.name)
+            .collect();
         figure(&path, &title, &of_set)?;
         files.push(path);
     }
@@ -93,7 +107,11 @@ pub fn metrics_table(rows: &[Row]) -> Table {
             sci(m.peak_torque),
             sci(m.rms_torque),
             sci(m.torque_variation),
-            sci(m.torque_variation_per_joint.first().copied().unwrap_or(f64::NAN)),
+            sci(m
+                .torque_variation_per_joint
+                .first()
+                .copied()
+                .unwrap_or(f64::NAN)),
             sci(m.high_frequency_energy),
         ]);
     }
@@ -108,8 +126,18 @@ fn figure(path: &Path, title: &str, rows: &[&Row]) -> Result<(), StudyError> {
         let Some(trace) = &row.trace else { continue };
         let letter = (b'a' + i as u8) as char;
         let name = format!("({letter}) {} {}", row.equation, row.controller);
-        let error: Vec<(f64, f64)> = trace.t.iter().copied().zip(trace.tracking_error(0)).collect();
-        let line = |label: &str, points, color, dashed| Series { label: label.into(), points, color, dashed };
+        let error: Vec<(f64, f64)> = trace
+            .t
+            .iter()
+            .copied()
+            .zip(trace.tracking_error(0))
+            .collect();
+        let line = |label: &str, points, color, dashed| Series {
+            label: label.into(),
+            points,
+            color,
+            dashed,
+        };
         let panel = |what: &str, y: &str, series, legend| Panel {
             title: format!("{name}: {what}"),
             x_label: "t (s)".into(),
@@ -119,14 +147,27 @@ fn figure(path: &Path, title: &str, rows: &[&Row]) -> Result<(), StudyError> {
             series,
             legend,
         };
-        panels.push(panel("torque", "u1 (N·m)", vec![line("u1", trace.points(&trace.u, 0), 0, false)], None));
+        panels.push(panel(
+            "torque",
+            "u1 (N·m)",
+            vec![line("u1", trace.points(&trace.u, 0), 0, false)],
+            None,
+        ));
         panels.push(panel(
             "trajectories",
             "q1 of joint 1 (rad)",
-            vec![line("desired q1d", trace.points(&trace.q1d, 0), 7, true), line("actual q1", trace.points(&trace.q1, 0), 1, false)],
+            vec![
+                line("desired q1d", trace.points(&trace.q1d, 0), 7, true),
+                line("actual q1", trace.points(&trace.q1, 0), 1, false),
+            ],
             Some(SeriesLabelPosition::LowerRight),
         ));
-        panels.push(panel("tracking error", "q̃1 of joint 1 (rad)", vec![line("q̃1", error, 3, false)], None));
+        panels.push(panel(
+            "tracking error",
+            "q1 − q1d of joint 1 (rad)",
+            vec![line("q̃1", error, 3, false)],
+            None,
+        ));
     }
     let height = 80 + 300 * panels.len().div_ceil(3) as u32;
     Ok(figures::grid(path, title, &panels, 3, (1500, height))?)
@@ -189,5 +230,11 @@ impl Golden {
 pub fn write_golden(path: &Path, rows: &[Row]) -> Result<(), StudyError> {
     let golden: Vec<Golden> = rows.iter().map(Golden::of).collect();
     let text = serde_json::to_string_pretty(&golden).expect("plain numbers and strings serialize");
+    if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(folder).map_err(|cause| StudyError::Write {
+            path: folder.to_path_buf(),
+            cause,
+        })?;
+    }
     write(path, &(text + "\n"))
 }

@@ -29,7 +29,9 @@ pub struct Options {
     pub rate: f64,
     /// Simulated time per run, s. Default 10.
     pub duration: f64,
-    /// The laws. Default: the rigid baseline and every flexible law.
+    /// The laws. Default: every flexible law. The rigid baseline has no nominal run
+    /// here: on MuJoCo it drives the flexible arm (and diverges, non-collocated), while
+    /// its analytic side is the rigid robot.
     pub controllers: Vec<ControllerKind>,
 }
 
@@ -40,7 +42,7 @@ impl Default for Options {
             parameter_error: Some(0.2),
             rate: 1000.0,
             duration: 10.0,
-            controllers: super::paper::controllers(),
+            controllers: super::paper_order(),
         }
     }
 }
@@ -80,30 +82,53 @@ const MEASURES: [(&str, Measure); 3] = [
 impl Options {
     /// The columns: nominal, each effect, the parameter error.
     pub fn columns(&self) -> Vec<Column> {
-        let nominal = Column { label: "nominal".into(), effects: Vec::new(), parameter_error: 0.0 };
-        let effects = self.effects.iter().map(|e| Column { label: e.label(), effects: vec![*e], parameter_error: 0.0 });
+        let nominal = Column {
+            label: "nominal".into(),
+            effects: Vec::new(),
+            parameter_error: 0.0,
+        };
+        let effects = self.effects.iter().map(|e| Column {
+            label: e.label(),
+            effects: vec![*e],
+            parameter_error: 0.0,
+        });
         let parameters = self.parameter_error.map(|p| Column {
             label: format!("link parameters {:+}%", 100.0 * p),
             effects: Vec::new(),
             parameter_error: p,
         });
-        std::iter::once(nominal).chain(effects).chain(parameters).collect()
+        std::iter::once(nominal)
+            .chain(effects)
+            .chain(parameters)
+            .collect()
     }
 }
 
 /// Runs the matrix on the model's stiffness sets, one campaign per column.
 pub fn run(setup: &Setup, options: &Options) -> Result<Robustness, StudyError> {
     let columns = options.columns();
-    let timing = Timing { rate: options.rate, ..Timing::paper(Mode::Sampled) };
+    let timing = Timing {
+        rate: options.rate,
+        ..Timing::paper(Mode::Sampled)
+    };
     let results = setup.parallel("robustness", &columns, |column| {
-        let mut request = setup.request(options.controllers.clone(), setup.stiffness_sets(), timing, options.duration);
+        let mut request = setup.request(
+            options.controllers.clone(),
+            setup.stiffness_sets(),
+            timing,
+            options.duration,
+        );
         request.engines = Engines::Mujoco;
         request.effects = column.effects.clone();
         request.parameter_error = column.parameter_error;
         campaign::execute(&request)
     });
     let rows = results.into_iter().collect::<Result<Vec<_>, _>>()?;
-    Ok(Robustness { options: options.clone(), columns, rows })
+    Ok(Robustness {
+        options: options.clone(),
+        columns,
+        rows,
+    })
 }
 
 impl Robustness {
@@ -115,18 +140,35 @@ impl Robustness {
             return None;
         }
         let run = &self.rows[column][index];
-        Some(if run.diverged() { f64::NAN } else { measure(run) / measure(nominal) })
+        Some(if run.diverged() {
+            f64::NAN
+        } else {
+            measure(run) / measure(nominal)
+        })
     }
 
     /// The ratio of a law at a stiffness set in the column labelled `label`.
-    pub fn ratio_of(&self, controller: ControllerKind, set: &str, label: &str, measure: Measure) -> Option<f64> {
+    pub fn ratio_of(
+        &self,
+        controller: ControllerKind,
+        set: &str,
+        label: &str,
+        measure: Measure,
+    ) -> Option<f64> {
         let column = self.columns.iter().position(|c| c.label == label)?;
-        let index = self.rows[0].iter().position(|r| r.controller == controller.name() && r.stiffness_set == set)?;
+        let index = self.rows[0]
+            .iter()
+            .position(|r| r.controller == controller.name() && r.stiffness_set == set)?;
         self.ratio(column, index, measure)
     }
 
     fn row_label(row: &Row) -> String {
-        format!("{} {}, K = {}", row.equation, row.controller, figures::diag(&row.stiffness))
+        format!(
+            "{} {}, K = {}",
+            row.equation,
+            row.controller,
+            figures::diag(&row.stiffness)
+        )
     }
 
     /// Writes `robustness.png` (the heat map of rms |q̃1| ratios), `robustness.md` and
@@ -135,8 +177,18 @@ impl Robustness {
         let o = &self.options;
         let nominal = &self.rows[0];
         let mut table = Table::new(&[
-            "controller", "equation", "K", "column", "status", "rms |q̃1| (rad)", "peak |u| (N·m)", "Σ|Δu| (N·m)",
-            "rms |q̃1| ratio", "peak |u| ratio", "Σ|Δu| ratio", "max |x_mujoco − x_analytic| (rad, rad/s)",
+            "controller",
+            "equation",
+            "K",
+            "column",
+            "status",
+            "rms |q̃1| (rad)",
+            "peak |u| (N·m)",
+            "Σ|Δu| (N·m)",
+            "rms |q̃1| ratio",
+            "peak |u| ratio",
+            "Σ|Δu| ratio",
+            "max |x_mujoco − x_analytic| (rad, rad/s)",
         ]);
         for (c, column) in self.columns.iter().enumerate() {
             for (i, r) in self.rows[c].iter().enumerate() {
@@ -154,7 +206,10 @@ impl Robustness {
                     sci(r.torque_variation),
                 ];
                 for (_, measure) in MEASURES {
-                    cells.push(self.ratio(c, i, measure).map_or("nominal diverged".into(), |v| format!("{v:.3}")));
+                    cells.push(
+                        self.ratio(c, i, measure)
+                            .map_or("nominal diverged".into(), |v| format!("{v:.3}")),
+                    );
                 }
                 cells.push(r.max_state_difference.map_or(String::new(), sci));
                 table.push(cells);
@@ -180,11 +235,20 @@ impl Robustness {
         let png = setup.file("robustness.png")?;
         let labels: Vec<String> = nominal.iter().map(Self::row_label).collect();
         let columns: Vec<String> = self.columns[1..].iter().map(|c| c.label.clone()).collect();
-        let values: Vec<Vec<Option<f64>>> =
-            (0..nominal.len()).map(|i| (1..self.columns.len()).map(|c| self.ratio(c, i, MEASURES[0].1)).collect()).collect();
+        let values: Vec<Vec<Option<f64>>> = (0..nominal.len())
+            .map(|i| {
+                (1..self.columns.len())
+                    .map(|c| self.ratio(c, i, MEASURES[0].1))
+                    .collect()
+            })
+            .collect();
         figures::heat_map(
             &png,
-            &format!("Robustness: rms |q̃1| relative to the nominal MuJoCo run ({} Hz, {} s)", figures::tick(o.rate), o.duration),
+            &format!(
+                "Robustness: rms |q1 − q1d| relative to the nominal MuJoCo run ({} Hz, {} s)",
+                figures::tick(o.rate),
+                o.duration
+            ),
             &labels,
             &columns,
             &values,

@@ -27,9 +27,10 @@ pub struct Options {
     /// Bisection steps on log(rate): the threshold is bracketed within a factor
     /// (max/min)^(2^−steps). Default 8 (a factor 1.027).
     pub steps: usize,
-    /// Simulated time per run, s. Default 5.
+    /// Simulated time per run, s. Default 10 (the paper's runs).
     pub duration: f64,
-    /// Largest final |q̃1| of a converged run, rad. Default 1e-2.
+    /// Largest final |q̃1| of a converged run, rad. Default 1e-3: every law ends below
+    /// 1e-4 in continuous time, so a run above it has lost to the hold, not to slowness.
     pub tolerance: f64,
     /// Rates of the error scan per decade (0: no scan). Default 3.
     pub scan_per_decade: usize,
@@ -43,10 +44,12 @@ impl Default for Options {
             min_rate: 100.0,
             max_rate: 1e5,
             steps: 8,
-            duration: 5.0,
-            tolerance: 1e-2,
+            duration: 10.0,
+            tolerance: 1e-3,
             scan_per_decade: 3,
-            controllers: std::iter::once(ControllerKind::SlotineLi).chain(paper_order()).collect(),
+            controllers: std::iter::once(ControllerKind::SlotineLi)
+                .chain(paper_order())
+                .collect(),
         }
     }
 }
@@ -59,7 +62,9 @@ impl Options {
         }
         let decades = (self.max_rate / self.min_rate).log10();
         let n = (decades * self.scan_per_decade as f64).round().max(1.0) as usize;
-        (0..=n).map(|i| self.min_rate * 10f64.powf(decades * i as f64 / n as f64)).collect()
+        (0..=n)
+            .map(|i| self.min_rate * 10f64.powf(decades * i as f64 / n as f64))
+            .collect()
     }
 }
 
@@ -84,7 +89,11 @@ impl Threshold {
     pub fn describe(&self) -> String {
         match self {
             Threshold::Below(r) => format!("≤ {}", figures::tick(*r)),
-            Threshold::At { rate, below } => format!("{} (fails at {})", figures::tick(*rate), figures::tick(*below)),
+            Threshold::At { rate, below } => format!(
+                "{} (fails at {})",
+                figures::tick(*rate),
+                figures::tick(*below)
+            ),
             Threshold::Above(r) => format!("> {}", figures::tick(*r)),
         }
     }
@@ -132,12 +141,32 @@ struct Study<'a> {
 
 impl Study<'_> {
     /// One sampled run at `rate`.
-    fn probe<const N: usize>(&self, controller: ControllerKind, set: &StiffnessSet, rate: f64) -> Result<Row, StudyError> {
-        let timing = Timing { rate, ..Timing::paper(Mode::Sampled) };
-        let request = self.setup.request(vec![controller], vec![set.clone()], timing, self.options.duration);
+    fn probe<const N: usize>(
+        &self,
+        controller: ControllerKind,
+        set: &StiffnessSet,
+        rate: f64,
+    ) -> Result<Row, StudyError> {
+        let timing = Timing {
+            rate,
+            ..Timing::paper(Mode::Sampled)
+        };
+        let request = self.setup.request(
+            vec![controller],
+            vec![set.clone()],
+            timing,
+            self.options.duration,
+        );
         let scenario = request.scenario::<N>(controller, set)?;
         let outcome = experiment::run(&scenario, &mut ())?;
-        Ok(Row::new(controller, set, self.setup.plane, &timing, self.options.duration, outcome))
+        Ok(Row::new(
+            controller,
+            set,
+            self.setup.plane,
+            &timing,
+            self.options.duration,
+            outcome,
+        ))
     }
 
     fn converges(&self, row: &Row) -> bool {
@@ -145,7 +174,11 @@ impl Study<'_> {
     }
 
     /// Bisection on log(rate) between `min_rate` and `max_rate`.
-    fn threshold<const N: usize>(&self, controller: ControllerKind, set: &StiffnessSet) -> Result<Threshold, StudyError> {
+    fn threshold<const N: usize>(
+        &self,
+        controller: ControllerKind,
+        set: &StiffnessSet,
+    ) -> Result<Threshold, StudyError> {
         let o = self.options;
         let (mut lo, mut hi) = (o.min_rate, o.max_rate);
         if self.converges(&self.probe::<N>(controller, set, lo)?) {
@@ -163,7 +196,10 @@ impl Study<'_> {
         if !hi_converges && !self.converges(&self.probe::<N>(controller, set, hi)?) {
             return Ok(Threshold::Above(hi));
         }
-        Ok(Threshold::At { rate: hi, below: lo })
+        Ok(Threshold::At {
+            rate: hi,
+            below: lo,
+        })
     }
 }
 
@@ -172,8 +208,10 @@ impl ForDof for Study<'_> {
 
     fn call<const N: usize>(self) -> Self::Output {
         let sets = self.setup.stiffness_sets();
-        let pairs: Vec<(ControllerKind, &StiffnessSet)> =
-            sets.iter().flat_map(|s| self.options.controllers.iter().map(move |&c| (c, s))).collect();
+        let pairs: Vec<(ControllerKind, &StiffnessSet)> = sets
+            .iter()
+            .flat_map(|s| self.options.controllers.iter().map(move |&c| (c, s)))
+            .collect();
         let rates = self.options.scan_rates();
         // Every run is its own task: the costly fast rates spread over the cores.
         enum Task<'a> {
@@ -182,7 +220,10 @@ impl ForDof for Study<'_> {
         }
         let tasks: Vec<Task> = pairs
             .iter()
-            .flat_map(|&(c, s)| std::iter::once(Task::Threshold(c, s)).chain(rates.iter().map(move |&r| Task::Scan(c, s, r))))
+            .flat_map(|&(c, s)| {
+                std::iter::once(Task::Threshold(c, s))
+                    .chain(rates.iter().map(move |&r| Task::Scan(c, s, r)))
+            })
             .collect();
         enum Done {
             Threshold(Threshold),
@@ -195,29 +236,40 @@ impl ForDof for Study<'_> {
         let mut laws: Vec<Law> = Vec::new();
         for (task, result) in tasks.iter().zip(done) {
             match (task, result?) {
-                (Task::Threshold(c, s), Done::Threshold(threshold)) => {
-                    laws.push(Law { controller: *c, stiffness: (*s).clone(), threshold, scan: Vec::new() })
-                }
-                (Task::Scan(..), Done::Scan(rate, row)) => {
-                    laws.last_mut().expect("a threshold task precedes its scan").scan.push((rate, row))
-                }
+                (Task::Threshold(c, s), Done::Threshold(threshold)) => laws.push(Law {
+                    controller: *c,
+                    stiffness: (*s).clone(),
+                    threshold,
+                    scan: Vec::new(),
+                }),
+                (Task::Scan(..), Done::Scan(rate, row)) => laws
+                    .last_mut()
+                    .expect("a threshold task precedes its scan")
+                    .scan
+                    .push((rate, row)),
                 _ => unreachable!("each task gives its own kind of result"),
             }
         }
-        Ok(Sampling { options: self.options.clone(), laws })
+        Ok(Sampling {
+            options: self.options.clone(),
+            laws,
+        })
     }
 }
 
 impl Sampling {
     /// The law at a stiffness set.
     pub fn law(&self, controller: ControllerKind, set: &str) -> Option<&Law> {
-        self.laws.iter().find(|l| l.controller == controller && l.stiffness.name == set)
+        self.laws
+            .iter()
+            .find(|l| l.controller == controller && l.stiffness.name == set)
     }
 
     /// Writes `sampling.png`, `sampling.md` and `sampling.csv` into the study's folder.
     pub fn write(&self, setup: &Setup) -> Result<Vec<PathBuf>, StudyError> {
         let o = &self.options;
-        let mut thresholds = Table::new(&["controller", "equation", "K", "lowest converging rate (Hz)"]);
+        let mut thresholds =
+            Table::new(&["controller", "equation", "K", "lowest converging rate (Hz)"]);
         for l in &self.laws {
             thresholds.push(vec![
                 l.controller.name().into(),
@@ -226,7 +278,16 @@ impl Sampling {
                 l.threshold.describe(),
             ]);
         }
-        let mut scan = Table::new(&["controller", "equation", "K", "rate (Hz)", "status", "final |q̃1| (rad)", "rms |q̃1| (rad)", "peak |u| (N·m)"]);
+        let mut scan = Table::new(&[
+            "controller",
+            "equation",
+            "K",
+            "rate (Hz)",
+            "status",
+            "final |q̃1| (rad)",
+            "rms |q̃1| (rad)",
+            "peak |u| (N·m)",
+        ]);
         for l in &self.laws {
             for (rate, row) in &l.scan {
                 scan.push(vec![
@@ -266,9 +327,12 @@ impl Sampling {
         let panels: Vec<Panel> = sets
             .iter()
             .map(|set| Panel {
-                title: format!("K = {} N·m/rad (diverged rates omitted)", figures::diag(&set.stiffness)),
+                title: format!(
+                    "K = {} N·m/rad (diverged rates omitted)",
+                    figures::diag(&set.stiffness)
+                ),
                 x_label: "control rate (Hz)".into(),
-                y_label: format!("final |q̃1| after {} s (rad)", o.duration),
+                y_label: format!("final |q1 − q1d| after {} s (rad)", o.duration),
                 log_x: true,
                 log_y: true,
                 series: self
@@ -277,8 +341,18 @@ impl Sampling {
                     .filter(|l| l.stiffness.name == set.name)
                     .enumerate()
                     .map(|(i, l)| Series {
-                        label: format!("{} {}: lowest rate {} Hz", l.controller.equation(), l.controller.name(), l.threshold.describe()),
-                        points: l.scan.iter().filter(|(_, r)| r.status == "completed").map(|(rate, r)| (*rate, r.final_error)).collect(),
+                        label: format!(
+                            "{} {}: lowest rate {} Hz",
+                            l.controller.equation(),
+                            l.controller.name(),
+                            l.threshold.describe()
+                        ),
+                        points: l
+                            .scan
+                            .iter()
+                            .filter(|(_, r)| r.status == "completed")
+                            .map(|(rate, r)| (*rate, r.final_error))
+                            .collect(),
                         color: i,
                         dashed: l.controller.is_rigid(),
                     })
@@ -292,7 +366,13 @@ impl Sampling {
                 legend: Some(SeriesLabelPosition::UpperRight),
             })
             .collect();
-        figures::grid(&png, "Sampled-data control: tracking error against the zero-order-hold rate", &panels, 1, (1300, 560 * panels.len() as u32 + 60))?;
+        figures::grid(
+            &png,
+            "Sampled-data control: tracking error against the zero-order-hold rate",
+            &panels,
+            1,
+            (1300, 560 * panels.len() as u32 + 60),
+        )?;
         Ok(vec![png, md, csv])
     }
 }

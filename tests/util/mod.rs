@@ -173,3 +173,16 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// A study on arm.md's arm in the horizontal plane, quiet, writing into a fresh scratch
+/// folder.
+pub fn study_setup(name: &str) -> flexjoint::study::Setup {
+    flexjoint::study::Setup {
+        description: description("arm2.toml"),
+        plane: Plane::Horizontal,
+        out: scratch(name),
+        progress: false,
+        stop: Default::default(),
+        provenance: Default::default(),
+    }
+}

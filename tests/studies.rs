@@ -1,0 +1,173 @@
+//! The extensions of the paper's comparison: the lowest zero-order-hold rate, noise
+//! sensitivity and the robustness matrix, on small versions of their default runs.
+
+use flexjoint::control::ControllerKind;
+use flexjoint::report::Row;
+use flexjoint::study::noise;
+use flexjoint::study::sampling::{self, Threshold};
+
+use crate::util::study_setup;
+
+/// The default sampled-data study finds (26) needs 562 Hz at K = diag(1, 4) and 1750 Hz
+/// at diag(400, 450) (converged: final |q̃1| ≤ 1e-3 after 10 s), and (28) converges at
+/// 100 Hz at the soft set. A shorter bisection brackets the same thresholds.
+#[test]
+fn the_sampled_data_study_brackets_the_lowest_converging_rate() {
+    let options = sampling::Options {
+        max_rate: 1e4,
+        steps: 6,
+        scan_per_decade: 0,
+        controllers: vec![
+            ControllerKind::BacksteppingRobust,
+            ControllerKind::Passivity,
+        ],
+        ..Default::default()
+    };
+    let result = sampling::run(&study_setup("sampling"), &options).unwrap();
+    let bracket = |controller, set: &str| match result.law(controller, set).unwrap().threshold {
+        Threshold::At { rate, below } => (rate, below),
+        ref other => panic!("{controller:?} at {set}: {other:?}"),
+    };
+    // The bracket is a factor (1e4/100)^(1/64) = 1.075 wide and holds the threshold.
+    for (set, threshold) in [("A", 562.0), ("B", 1750.0)] {
+        let (rate, below) = bracket(ControllerKind::BacksteppingRobust, set);
+        assert!(
+            below < rate && rate / below < 1.08,
+            "{set}: {below} … {rate}"
+        );
+        assert!(
+            below <= threshold * 1.03 && rate >= threshold / 1.03,
+            "{set}: {below} … {rate}"
+        );
+    }
+    assert_eq!(
+        result
+            .law(ControllerKind::Passivity, "A")
+            .unwrap()
+            .threshold,
+        Threshold::Below(100.0)
+    );
+    assert!(result.laws.iter().all(|l| l.scan.is_empty()));
+}
+
+fn variation(r: &Row) -> f64 {
+    r.torque_variation
+}
+
+/// Noise on the measured state adds torque variation in proportion to σ (white noise
+/// passed through a static law) and its high-frequency energy in proportion to σ².
+#[test]
+fn torque_roughness_grows_with_the_noise_level_as_the_law_passes_it_through() {
+    let options = noise::Options {
+        levels: vec![0.0, 1e-5, 1e-4, 1e-3],
+        duration: 2.0,
+        controllers: vec![
+            ControllerKind::Passivity,
+            ControllerKind::BacksteppingRobust,
+        ],
+        ..Default::default()
+    };
+    let setup = study_setup("noise");
+    let result = noise::run(&setup, &options).unwrap();
+    for controller in options.controllers.iter().copied() {
+        let (p, increase) = result.growth(controller, "A", variation);
+        let p = p.unwrap();
+        assert!(
+            (0.95..=1.05).contains(&p),
+            "{controller:?}: Σ|Δu| increase ∝ σ^{p}"
+        );
+        assert!(increase.unwrap() > 0.0);
+        let (p, _) = result.growth(controller, "A", |r| r.metrics.high_frequency_energy);
+        let p = p.unwrap();
+        assert!(
+            (1.8..=2.1).contains(&p),
+            "{controller:?}: HF energy increase ∝ σ^{p}"
+        );
+    }
+    // The noise is seeded: the same seed repeats every run, another one does not.
+    let again = noise::run(&setup, &options).unwrap();
+    let variations = |n: &noise::Noise| {
+        n.runs
+            .iter()
+            .map(|(_, r)| r.torque_variation)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(variations(&result), variations(&again));
+    let other = noise::run(
+        &setup,
+        &noise::Options {
+            seed: 2,
+            ..options.clone()
+        },
+    )
+    .unwrap();
+    let (a, b) = (variations(&result), variations(&other));
+    for (i, (sigma, _)) in result.runs.iter().enumerate() {
+        assert_eq!(
+            *sigma == 0.0,
+            a[i] == b[i],
+            "σ = {sigma}: {} vs {}",
+            a[i],
+            b[i]
+        );
+    }
+}
+
+/// Each column of the matrix changes MuJoCo and only MuJoCo (or, for the parameter
+/// error, both engines' controllers alike), and is measured against the nominal run.
+#[cfg(feature = "mujoco")]
+#[test]
+fn the_robustness_matrix_measures_each_effect_against_the_nominal_run() {
+    use flexjoint::effects::Effect;
+    use flexjoint::study::robustness;
+
+    let options = robustness::Options {
+        effects: vec![Effect::Damping(0.01), Effect::Stiffness(1.1)],
+        parameter_error: Some(0.2),
+        duration: 2.0,
+        controllers: vec![ControllerKind::Passivity],
+        ..Default::default()
+    };
+    let result = robustness::run(&study_setup("robustness"), &options).unwrap();
+    let labels: Vec<&str> = result.columns.iter().map(|c| c.label.as_str()).collect();
+    assert_eq!(
+        labels,
+        [
+            "nominal",
+            "damping=0.01",
+            "stiffness=1.1",
+            "link parameters +20%"
+        ]
+    );
+    let difference = |column: usize| result.rows[column][0].max_state_difference.unwrap();
+    assert!(
+        difference(0) < 1e-8,
+        "nominal: MuJoCo and the Spong model differ by {}",
+        difference(0)
+    );
+    assert!(
+        difference(1) > 1e-3 && difference(2) > 1e-3,
+        "{} {}",
+        difference(1),
+        difference(2)
+    );
+    assert!(
+        difference(3) < 1e-8,
+        "the parameter error is the controllers': {}",
+        difference(3)
+    );
+    let rms = |r: &Row| r.rms_error;
+    assert_eq!(result.ratio(0, 0, rms), Some(1.0));
+    for column in 1..4 {
+        let ratio = result.ratio(column, 0, rms).unwrap();
+        assert!(
+            ratio.is_finite() && ratio != 1.0,
+            "{}: {ratio}",
+            labels[column]
+        );
+    }
+    assert_eq!(
+        result.ratio_of(ControllerKind::Passivity, "B", "damping=0.01", rms),
+        result.ratio(1, 1, rms)
+    );
+}
