@@ -158,13 +158,9 @@ fn the_robustness_matrix_measures_each_effect_against_the_nominal_run() {
     );
     let rms = |r: &Row| r.rms_error;
     assert_eq!(result.ratio(0, 0, rms), Some(1.0));
-    for column in 1..4 {
+    for (column, label) in labels.iter().enumerate().skip(1) {
         let ratio = result.ratio(column, 0, rms).unwrap();
-        assert!(
-            ratio.is_finite() && ratio != 1.0,
-            "{}: {ratio}",
-            labels[column]
-        );
+        assert!(ratio.is_finite() && ratio != 1.0, "{label}: {ratio}");
     }
     assert_eq!(
         result.ratio_of(ControllerKind::Passivity, "B", "damping=0.01", rms),

@@ -466,7 +466,8 @@ impl Continuity {
     /// Growth exponents of peak |u|, the variation rate, the high-frequency rate and
     /// ‖u − u_SL‖ against k, over k ≥ [`Options::fit_from`] and completed runs.
     pub fn fits(&self) -> Vec<Fit> {
-        let measures: [(&'static str, fn(&Point) -> Option<f64>); 4] = [
+        type Measure = fn(&Point) -> Option<f64>;
+        let measures: [(&'static str, Measure); 4] = [
             ("peak |u|", |p| Some(p.row.peak_torque)),
             ("Σ|Δu| / T", |p| Some(p.variation_rate())),
             ("HF energy / T", |p| Some(p.high_frequency_rate())),

@@ -227,11 +227,13 @@ impl ForDof for Study<'_> {
             .collect();
         enum Done {
             Threshold(Threshold),
-            Scan(f64, Row),
+            Scan(f64, Box<Row>),
         }
         let done = self.setup.parallel("sampling", &tasks, |task| match *task {
             Task::Threshold(c, s) => self.threshold::<N>(c, s).map(Done::Threshold),
-            Task::Scan(c, s, r) => self.probe::<N>(c, s, r).map(|row| Done::Scan(r, row)),
+            Task::Scan(c, s, r) => self
+                .probe::<N>(c, s, r)
+                .map(|row| Done::Scan(r, Box::new(row))),
         });
         let mut laws: Vec<Law> = Vec::new();
         for (task, result) in tasks.iter().zip(done) {
@@ -246,7 +248,7 @@ impl ForDof for Study<'_> {
                     .last_mut()
                     .expect("a threshold task precedes its scan")
                     .scan
-                    .push((rate, row)),
+                    .push((rate, *row)),
                 _ => unreachable!("each task gives its own kind of result"),
             }
         }
