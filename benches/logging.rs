@@ -5,42 +5,20 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use flexjoint::control::{ControllerKind, Gains};
-use flexjoint::engine::continuous::Integrator;
-use flexjoint::experiment::{Limits, Mode, Scenario, Timing, run};
+
+mod common;
+
+use flexjoint::control::ControllerKind;
+use flexjoint::experiment::{Scenario, run};
 use flexjoint::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
 use flexjoint::log::scene::Scene;
-use flexjoint::reference::Reference;
-use flexjoint::robot::{Description, Plane};
+use flexjoint::robot::Description;
 
 fn setup() -> (Description, Scenario<2>) {
-    let description =
-        Description::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/arm2.toml")).unwrap();
-    let plant = description
-        .robot::<2>(Plane::Horizontal, &[400.0, 450.0])
-        .unwrap();
-    let gains = Gains::new(&plant, &description.gains).unwrap();
-    let reference = Reference::paper();
-    let scenario = Scenario {
-        start: Scenario::paper_start(&plant, &reference),
-        model: plant.clone(),
-        plant,
-        gains,
-        reference,
-        controller: ControllerKind::Passivity,
-        duration: 10.0,
-        timing: Timing {
-            mode: Mode::Sampled,
-            rate: 1000.0,
-            max_dt: 1e-3,
-            integrator: Integrator::default(),
-        },
-        limits: Limits::default(),
-        effects: Vec::new(),
-        seed: 1,
-        stop: Default::default(),
-    };
-    (description, scenario)
+    (
+        common::description(),
+        common::scenario(ControllerKind::Passivity),
+    )
 }
 
 fn record(description: &Description, scenario: &Scenario<2>, path: &Path) {

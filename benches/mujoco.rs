@@ -1,0 +1,84 @@
+//! Cost of MuJoCo in the loop, per 1 ms control step of (28) on the default arm at
+//! K = diag(400, 450): a bare mj_step with a held torque, the closed loop on MuJoCo
+//! alone (controller + mj_step), and the lockstep of `--engine mujoco` (two controllers,
+//! MuJoCo and the analytic RK4, and the differences between them).
+
+use std::hint::black_box;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+
+mod common;
+
+use flexjoint::control::ControllerKind;
+use flexjoint::engine::Engine;
+use flexjoint::engine::mujoco::{MujocoEngine, Setup};
+use flexjoint::experiment::Scenario;
+use flexjoint::experiment::runner::{run_lockstep, run_sampled};
+use flexjoint::robot::Plane;
+use flexjoint::robot::mjcf::{self, Variant};
+
+fn engine(scenario: &Scenario<2>) -> MujocoEngine<2> {
+    let description = common::description();
+    let path = mjcf::path(&description, Variant::Spong);
+    let joints = description.joint_names();
+    let setup = Setup {
+        path: &path,
+        joints: &joints,
+        plane: Plane::Horizontal,
+        stiffness: &[400.0, 450.0],
+        dt: scenario.timing.dt(),
+        effects: &[],
+    };
+    MujocoEngine::new(&setup, &scenario.start).unwrap()
+}
+
+/// A 10 s run (10 000 steps) each way.
+fn bare(scenario: &Scenario<2>) {
+    let mut mujoco = engine(scenario);
+    let u = nalgebra::Vector2::new(0.01, -0.02);
+    for _ in 0..scenario.steps() {
+        mujoco.step(black_box(&u)).unwrap();
+    }
+    black_box(mujoco.state());
+}
+
+fn closed_loop(scenario: &Scenario<2>) {
+    black_box(run_sampled(scenario, &mut engine(scenario), &mut ()).unwrap());
+}
+
+fn lockstep(scenario: &Scenario<2>) {
+    let mut analytic = scenario.spong_engine();
+    black_box(run_lockstep(scenario, &mut analytic, &mut engine(scenario), &mut ()).unwrap());
+}
+
+fn mujoco(c: &mut Criterion) {
+    let scenario = common::scenario(ControllerKind::Passivity);
+    // The machine's speed drifts between criterion's groups: the ratios come from
+    // interleaved runs.
+    let time = |f: &dyn Fn(&Scenario<2>)| {
+        let start = std::time::Instant::now();
+        f(&scenario);
+        start.elapsed().as_secs_f64()
+    };
+    let mut ratios: Vec<(f64, f64, f64)> = (0..9)
+        .map(|_| {
+            let b = time(&bare);
+            (time(&closed_loop) / b, time(&lockstep) / b, b)
+        })
+        .collect();
+    ratios.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let (closed, both, bare_s) = ratios[4];
+    println!(
+        "per step: bare mj_step {:.2} µs; closed loop on MuJoCo / bare {closed:.2}; lockstep / bare {both:.2} (median of 9)",
+        bare_s / scenario.steps() as f64 * 1e6
+    );
+    let mut group = c.benchmark_group("mujoco_10s_1kHz_passivity");
+    group.sample_size(10);
+    group.bench_function("bare_mj_step", |b| b.iter(|| bare(&scenario)));
+    group.bench_function("closed_loop", |b| b.iter(|| closed_loop(&scenario)));
+    group.bench_function("lockstep", |b| b.iter(|| lockstep(&scenario)));
+    group.finish();
+}
+
+criterion_group!(benches, mujoco);
+criterion_main!(benches);
