@@ -2,6 +2,7 @@
 
 mod util;
 
+mod adaptive;
 mod cli;
 mod convergence;
 mod jets;

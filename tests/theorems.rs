@@ -176,7 +176,7 @@ fn identities(
                 residual(&with(with(ds2, damping), spring(-1.0))),
             ));
         }
-        ControllerKind::SlotineLi => unreachable!(),
+        ControllerKind::SlotineLi | ControllerKind::AdaptiveBackstepping => unreachable!(),
     }
     checks
 }

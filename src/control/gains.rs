@@ -33,6 +33,21 @@ pub struct PassivityGains<const N: usize> {
     pub damping: SVector<f64, N>,
 }
 
+/// The adaptation gains and the projection bound of the adaptive law (50).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptiveGains {
+    /// Γ1 … Γ5 (multiples of the identity) of the updates (37), (40), (39), (48), (49) of
+    /// θ̂1 … θ̂5 (θ1: link base parameters in SI units; θ2 … θ5: monomials of them scaled by
+    /// 1/det D̂(0)). Larger is faster adaptation and stiffer equations. Default
+    /// [2, 1, 1, 1, 1]: from estimates off by ±50 % on arm.md's arm |q̃1| < 1e-3 within 20 s.
+    pub gamma: [f64; 5],
+    /// δ: the projection of Remark 7 keeps the estimates of det D (θ̂2 and θ̂5), in units
+    /// of the nominal model's det D(0), at least δ; it must be at most half the true
+    /// min_q det D / det D̂(0). Default 0.1: robust to link masses and inertias overestimated
+    /// up to a factor 2 (det D scales as their square).
+    pub det_bound: f64,
+}
+
 /// Every law's gains for one robot.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Gains<const N: usize> {
@@ -44,6 +59,8 @@ pub struct Gains<const N: usize> {
     pub backstepping_c: f64,
     /// Λ2, B2: (27), (28).
     pub passivity: PassivityGains<N>,
+    /// Γ1 … Γ5 and δ: (50).
+    pub adaptive: AdaptiveGains,
 }
 
 impl<const N: usize> Gains<N> {
@@ -83,6 +100,24 @@ impl<const N: usize> Gains<N> {
                 lambda: vector("lambda2", &file.lambda2, lambda1)?,
                 damping: vector("b2", &file.b2, j * 10.0)?,
             },
+            adaptive: AdaptiveGains {
+                gamma: match &file.adaptation_gains {
+                    None => [2.0, 1.0, 1.0, 1.0, 1.0],
+                    Some(values) => {
+                        let gamma: [f64; 5] =
+                            values.as_slice().try_into().map_err(|_| ModelError::Length {
+                                what: "gains.adaptation_gains".into(),
+                                expected: 5,
+                                got: values.len(),
+                            })?;
+                        for v in gamma {
+                            positive("adaptation_gains", v)?;
+                        }
+                        gamma
+                    }
+                },
+                det_bound: positive("det_bound", file.det_bound.unwrap_or(0.1))?,
+            },
         })
     }
 }
@@ -99,6 +134,8 @@ impl<const N: usize> Gains<N> {
             ("backstepping_c", self.backstepping_c.to_string()),
             ("lambda2", v(&self.passivity.lambda)),
             ("b2", v(&self.passivity.damping)),
+            ("adaptation_gains", format!("{:?}", self.adaptive.gamma)),
+            ("det_bound", self.adaptive.det_bound.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("gains.{k}"), v))

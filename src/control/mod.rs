@@ -9,6 +9,7 @@
 //! energy function with the derivative the paper states for it, so that the theorems can
 //! be checked along simulated trajectories.
 
+pub mod adaptive;
 pub mod backstepping;
 pub mod decoupling;
 pub mod gains;
@@ -20,7 +21,7 @@ use nalgebra::SVector;
 
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
-pub use gains::{DecouplingGains, Gains, PassivityGains, RigidGains};
+pub use gains::{AdaptiveGains, DecouplingGains, Gains, PassivityGains, RigidGains};
 
 /// The laws, by the names the command line uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
@@ -38,17 +39,20 @@ pub enum ControllerKind {
     PassivityLb,
     /// Modified (static) passivity-based, eq. (28).
     Passivity,
+    /// Adaptive backstepping for unknown link parameters, Section 4.2.1, eq. (50).
+    AdaptiveBackstepping,
 }
 
 impl ControllerKind {
     /// Every law, in the paper's order after the baseline.
-    pub const ALL: [ControllerKind; 6] = [
+    pub const ALL: [ControllerKind; 7] = [
         ControllerKind::SlotineLi,
         ControllerKind::Decoupling,
         ControllerKind::Backstepping,
         ControllerKind::BacksteppingRobust,
         ControllerKind::PassivityLb,
         ControllerKind::Passivity,
+        ControllerKind::AdaptiveBackstepping,
     ];
 
     /// The command-line name.
@@ -60,6 +64,7 @@ impl ControllerKind {
             ControllerKind::BacksteppingRobust => "backstepping-robust",
             ControllerKind::PassivityLb => "passivity-lb",
             ControllerKind::Passivity => "passivity",
+            ControllerKind::AdaptiveBackstepping => "adaptive-backstepping",
         }
     }
 
@@ -72,6 +77,7 @@ impl ControllerKind {
             ControllerKind::BacksteppingRobust => "(26)",
             ControllerKind::PassivityLb => "(27)",
             ControllerKind::Passivity => "(28)",
+            ControllerKind::AdaptiveBackstepping => "(50)",
         }
     }
 
@@ -108,6 +114,9 @@ impl ControllerKind {
                 Box::new(lozano_brogliato::LozanoBrogliato::new(model, gains))
             }
             ControllerKind::Passivity => Box::new(passivity::Passivity::new(model, gains)),
+            ControllerKind::AdaptiveBackstepping => {
+                Box::new(adaptive::AdaptiveBackstepping::new(model, gains))
+            }
         }
     }
 }

@@ -78,20 +78,20 @@ fn mul3_const<T: Real>(a: &Matrix3<T>, v: &Vector3<f64>) -> Vector3<T> {
 }
 
 /// aᵀ · v.
-fn mul3_transpose<T: Real>(a: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
+pub(crate) fn mul3_transpose<T: Real>(a: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
     Vector3::from_fn(|j, _| a[(0, j)] * v.x + a[(1, j)] * v.y + a[(2, j)] * v.z)
 }
 
 /// a · v for a constant matrix and a vector of any scalar.
-fn const_mul3<T: Real>(a: &Matrix3<f64>, v: &Vector3<T>) -> Vector3<T> {
+pub(crate) fn const_mul3<T: Real>(a: &Matrix3<f64>, v: &Vector3<T>) -> Vector3<T> {
     Vector3::from_fn(|i, _| v.x * a[(i, 0)] + v.y * a[(i, 1)] + v.z * a[(i, 2)])
 }
 
-fn dot3<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> T {
+pub(crate) fn dot3<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> T {
     a.x * b.x + a.y * b.y + a.z * b.z
 }
 
-fn cross3<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> Vector3<T> {
+pub(crate) fn cross3<T: Real>(a: &Vector3<T>, b: &Vector3<T>) -> Vector3<T> {
     Vector3::new(
         a.y * b.z - a.z * b.y,
         a.z * b.x - a.x * b.z,
@@ -136,6 +136,15 @@ pub struct InertiaJet<T: Real, const N: usize> {
 }
 
 impl<T: Real, const N: usize> InertiaJet<T, N> {
+    /// All zeros (no inertia, no gravity).
+    pub fn zeros() -> InertiaJet<T, N> {
+        InertiaJet {
+            d: SMatrix::zeros(),
+            d_partial: [SMatrix::zeros(); N],
+            g: SVector::zeros(),
+        }
+    }
+
     /// C(q1, q̇1) from the Christoffel symbols of D:
     /// C_kj = Σ_i ½ (∂D_kj/∂q_i + ∂D_ki/∂q_j − ∂D_ij/∂q_k) q̇_i,
     /// the choice that makes Ḋ − 2C skew-symmetric.
@@ -242,26 +251,36 @@ impl<const N: usize> Chain<N> {
     /// D, ∂D/∂q and g = ∇V by forward-mode AD: one pass over `Dual<T>` per joint, each
     /// seeded along one q_k.
     pub fn inertia_jet<T: Real>(&self, q: &SVector<T, N>) -> InertiaJet<T, N> {
-        let mut jet = InertiaJet {
-            d: SMatrix::zeros(),
-            d_partial: [SMatrix::zeros(); N],
-            g: SVector::zeros(),
-        };
-        for k in 0..N {
-            let seeded: SVector<Dual<T>, N> = SVector::from_fn(|i, _| {
-                if i == k {
-                    Dual::new(q[i], T::one())
-                } else {
-                    Dual::from_re(q[i])
-                }
-            });
-            let (d, v) = self.mass_matrix_and_potential(&seeded);
+        let mut jet = [InertiaJet::zeros()];
+        inertia_jets(q, &mut jet, |q| [self.mass_matrix_and_potential(q)]);
+        jet[0]
+    }
+}
+
+/// The inertia jets (D, ∂D/∂q, g = ∇V) of several functions q ↦ (D(q), V(q)) evaluated
+/// together, by forward-mode AD: one call of `f` over `Dual<T>` per joint, each seeded
+/// along one q_k; `f` yields one (D, V) per entry of `jets`.
+pub fn inertia_jets<T: Real, const N: usize, I>(
+    q: &SVector<T, N>,
+    jets: &mut [InertiaJet<T, N>],
+    f: impl Fn(&SVector<Dual<T>, N>) -> I,
+) where
+    I: IntoIterator<Item = (SMatrix<Dual<T>, N, N>, Dual<T>)>,
+{
+    for k in 0..N {
+        let seeded: SVector<Dual<T>, N> = SVector::from_fn(|i, _| {
+            if i == k {
+                Dual::new(q[i], T::one())
+            } else {
+                Dual::from_re(q[i])
+            }
+        });
+        for (jet, (d, v)) in jets.iter_mut().zip(f(&seeded)) {
             if k == 0 {
                 jet.d = d.map(|x| x.re);
             }
             jet.d_partial[k] = d.map(|x| x.eps);
             jet.g[k] = v.eps;
         }
-        jet
     }
 }

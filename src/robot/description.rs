@@ -236,6 +236,10 @@ pub struct GainFile {
     pub k2: Option<Vec<f64>>,
     /// The backstepping gain c of (25), (26).
     pub backstepping_c: Option<f64>,
+    /// Γ1 … Γ5 of the adaptive law (50), five positive numbers.
+    pub adaptation_gains: Option<Vec<f64>>,
+    /// δ of the adaptive law's projection, in units of the nominal det D(0).
+    pub det_bound: Option<f64>,
 }
 
 #[derive(Deserialize)]

@@ -12,6 +12,7 @@
 pub mod chain;
 pub mod description;
 pub mod mjcf;
+pub mod parameters;
 
 use nalgebra::SVector;
 use num_dual::Dual2_64;
@@ -19,6 +20,7 @@ use num_dual::Dual2_64;
 use crate::scalar::{Real, lift, mat_vec, solve_spd, time_jet};
 pub use chain::{Chain, Frames, InertiaJet, Link};
 pub use description::{Description, ModelError, Plane};
+pub use parameters::{BaseParameters, ParameterError};
 
 /// Plant state x = (q1, q̇1, q2, q̇2): link angles and velocities, motor angles and
 /// velocities reflected through the gears (rad, rad/s; n each).
