@@ -1,6 +1,7 @@
 //! Cost of the analytic core on the default 2-DOF arm (set B): one evaluation of each
-//! law, one sampled-data closed-loop step (controller + one RK4 plant step), and a
-//! 10 s run at 1 kHz of all six laws.
+//! law (the adaptive one (50) at its initial estimates), one sampled-data closed-loop
+//! step (controller + one RK4 plant step), and a 10 s run at 1 kHz of the six
+//! known-parameter laws.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -48,7 +49,8 @@ fn laws(c: &mut Criterion) {
         let s = scenario(kind);
         let law = kind.build(&s.model, &s.gains);
         let jet = s.reference.jet(0.3);
-        let z = vec![0.01; law.state_len()];
+        let mut z = vec![0.0; law.state_len()];
+        law.initial_state(&mut z);
         let mut z_dot = z.clone();
         group.bench_function(kind.name(), |b| {
             b.iter(|| black_box(law.control(&jet, black_box(&s.start), &z, &mut z_dot)))
@@ -75,6 +77,8 @@ fn step(c: &mut Criterion) {
         let law = kind.build(&s.model, &s.gains);
         let mut engine = Rk4Engine::new("analytic", s.plant.clone(), s.start, 1e-3);
         let mut z = vec![0.0; law.state_len()];
+        law.initial_state(&mut z);
+        let z0 = z.clone();
         let mut z_dot = z.clone();
         let mut t = 0.0;
         group.bench_function(kind.name(), |b| {
@@ -85,6 +89,7 @@ fn step(c: &mut Criterion) {
                 t += 1e-3;
                 if t > 10.0 {
                     t = 0.0;
+                    z.copy_from_slice(&z0);
                     engine = Rk4Engine::new("analytic", s.plant.clone(), s.start, 1e-3);
                 }
             })
@@ -94,7 +99,11 @@ fn step(c: &mut Criterion) {
 }
 
 fn runs(c: &mut Criterion) {
-    let scenarios: Vec<_> = ControllerKind::ALL.into_iter().map(scenario).collect();
+    let scenarios: Vec<_> = ControllerKind::ALL
+        .into_iter()
+        .filter(|&k| k != ControllerKind::AdaptiveBackstepping)
+        .map(scenario)
+        .collect();
     let mut group = c.benchmark_group("run");
     group.sample_size(10);
     group.bench_function("all_six_10s_1kHz", |b| {

@@ -38,8 +38,11 @@ pub struct PassivityGains<const N: usize> {
 pub struct AdaptiveGains {
     /// Γ1 … Γ5 (multiples of the identity) of the updates (37), (40), (39), (48), (49) of
     /// θ̂1 … θ̂5 (θ1: link base parameters in SI units; θ2 … θ5: monomials of them scaled by
-    /// 1/det D̂(0)). Larger is faster adaptation and stiffer equations. Default
-    /// [2, 1, 1, 1, 1]: from estimates off by ±50 % on arm.md's arm |q̃1| < 1e-3 within 20 s.
+    /// 1/det D̂(0)), relative to the square of each estimate's initial size. Larger is
+    /// faster adaptation and stiffer equations; large Γ4, Γ5 drive the det D estimate θ̂5
+    /// into the projection within milliseconds of arm.md's start. Default
+    /// [10, 0.1, 0.1, 0.1, 0.01]: the projection stays inactive from arm.md's start with
+    /// estimates off by ±50 %.
     pub gamma: [f64; 5],
     /// δ: the projection of Remark 7 keeps the estimates of det D (θ̂2 and θ̂5), in units
     /// of the nominal model's det D(0), at least δ; it must be at most half the true
@@ -102,14 +105,17 @@ impl<const N: usize> Gains<N> {
             },
             adaptive: AdaptiveGains {
                 gamma: match &file.adaptation_gains {
-                    None => [2.0, 1.0, 1.0, 1.0, 1.0],
+                    None => [10.0, 0.1, 0.1, 0.1, 0.01],
                     Some(values) => {
                         let gamma: [f64; 5] =
-                            values.as_slice().try_into().map_err(|_| ModelError::Length {
-                                what: "gains.adaptation_gains".into(),
-                                expected: 5,
-                                got: values.len(),
-                            })?;
+                            values
+                                .as_slice()
+                                .try_into()
+                                .map_err(|_| ModelError::Length {
+                                    what: "gains.adaptation_gains".into(),
+                                    expected: 5,
+                                    got: values.len(),
+                                })?;
                         for v in gamma {
                             positive("adaptation_gains", v)?;
                         }

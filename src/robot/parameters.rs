@@ -56,8 +56,20 @@ impl<const N: usize> Chain<N> {
             .flat_map(|link| {
                 let (m, c) = (link.mass, link.com);
                 let h = c * m;
-                let i = link.inertia + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
-                [m, h.x, h.y, h.z, i[(0, 0)], i[(1, 1)], i[(2, 2)], i[(0, 1)], i[(0, 2)], i[(1, 2)]]
+                let i =
+                    link.inertia + (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
+                [
+                    m,
+                    h.x,
+                    h.y,
+                    h.z,
+                    i[(0, 0)],
+                    i[(1, 1)],
+                    i[(2, 2)],
+                    i[(0, 1)],
+                    i[(0, 2)],
+                    i[(1, 2)],
+                ]
             })
             .collect()
     }
@@ -85,7 +97,9 @@ impl<const N: usize> Chain<N> {
             let origin = Matrix3::new(p[4], p[7], p[8], p[7], p[5], p[9], p[8], p[9], p[6]);
             let inertia = origin - (Matrix3::identity() * c.norm_squared() - c * c.transpose()) * m;
             if inertia.cholesky().is_none() {
-                return Err(not_physical("inertia about the centre of mass not positive definite"));
+                return Err(not_physical(
+                    "inertia about the centre of mass not positive definite",
+                ));
             }
             (link.mass, link.com, link.inertia) = (m, c, inertia);
         }
@@ -108,7 +122,10 @@ impl<const N: usize> Chain<N> {
                 column[1 + a].1 = -rotated_gravity[a];
             }
             for j in 0..=i {
-                v[j] = mul3_transpose(&f.rotation[i], &cross3(&f.axis[j], &(f.origin[i] - f.origin[j])));
+                v[j] = mul3_transpose(
+                    &f.rotation[i],
+                    &cross3(&f.axis[j], &(f.origin[i] - f.origin[j])),
+                );
                 w[j] = if j == i {
                     link.axis.map(T::from)
                 } else {
@@ -167,7 +184,8 @@ impl BaseParameters {
         let mut jets = vec![InertiaJet::zeros(); columns];
         for s in 0..samples {
             let q = SVector::<f64, N>::from_fn(|i, _| {
-                std::f64::consts::PI * (2.0 * ((s + 1) as f64 * steps[i % 6] + 0.1 * (i / 6) as f64).fract() - 1.0)
+                std::f64::consts::PI
+                    * (2.0 * ((s + 1) as f64 * steps[i % 6] + 0.1 * (i / 6) as f64).fract() - 1.0)
             });
             inertia_jets(&q, &mut jets, |q| chain.parameter_basis(q));
             for (k, jet) in jets.iter().enumerate() {
@@ -182,7 +200,9 @@ impl BaseParameters {
                 }
             }
         }
-        let scale = (0..columns).map(|k| data.column(k).norm()).fold(0.0, f64::max);
+        let scale = (0..columns)
+            .map(|k| data.column(k).norm())
+            .fold(0.0, f64::max);
         let mut basis: Vec<nalgebra::DVector<f64>> = Vec::new();
         let mut independent = Vec::new();
         for k in 0..columns {
@@ -232,11 +252,18 @@ impl BaseParameters {
 
     /// The inertia jets (D_k, ∂D_k/∂q, g_k) of the base columns at q, so that
     /// D(q) = Σ_k b_k D_k(q), and likewise ∂D/∂q and g.
-    pub fn columns<T: Real, const N: usize>(&self, chain: &Chain<N>, q: &SVector<T, N>) -> Vec<InertiaJet<T, N>> {
+    pub fn columns<T: Real, const N: usize>(
+        &self,
+        chain: &Chain<N>,
+        q: &SVector<T, N>,
+    ) -> Vec<InertiaJet<T, N>> {
         let mut jets = vec![InertiaJet::zeros(); self.len()];
         inertia_jets(q, &mut jets, |q| {
             let basis = chain.parameter_basis(q);
-            self.independent.iter().map(move |&k| basis[k]).collect::<Vec<_>>()
+            self.independent
+                .iter()
+                .map(move |&k| basis[k])
+                .collect::<Vec<_>>()
         });
         jets
     }

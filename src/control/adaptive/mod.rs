@@ -95,6 +95,9 @@ pub struct AdaptiveBackstepping<const N: usize> {
     scale: f64,
     /// The estimates the nominal model gives: the initial state.
     nominal: Vec<f64>,
+    /// Γ (diagonal, one entry per estimate): Γi of the gains times the square of the
+    /// estimate's initial size, so that the groups adapt in relative terms.
+    gamma: Vec<f64>,
 }
 
 /// The known inputs of the law at one scalar level: the state without q̇2, the time
@@ -158,7 +161,7 @@ impl<const N: usize> AdaptiveBackstepping<N> {
             });
         }
         let det0 = determinant(model.chain.mass_matrix(&SVector::<f64, N>::zeros()));
-        if !(det0 > 0.0) {
+        if det0.is_nan() || det0 <= 0.0 {
             return Err(AdaptiveError::Singular { value: det0 });
         }
         let mut law = AdaptiveBackstepping {
@@ -171,9 +174,21 @@ impl<const N: usize> AdaptiveBackstepping<N> {
             rate_terms: Vec::new(),
             scale: 1.0 / det0,
             nominal: Vec::new(),
+            gamma: Vec::new(),
         };
         (law.det_terms, law.rate_terms) = law.support();
         law.nominal = law.estimates_of(&model.chain);
+        let groups = law.split(&law.nominal);
+        law.gamma = groups
+            .iter()
+            .zip(gains.adaptive.gamma)
+            .flat_map(|(group, gamma)| {
+                let largest = group.iter().fold(0.0f64, |a, v| a.max(v * v));
+                group
+                    .iter()
+                    .map(move |v| gamma * (v * v).max(1e-3 * largest))
+            })
+            .collect();
         Ok(law)
     }
 
@@ -194,7 +209,9 @@ impl<const N: usize> AdaptiveBackstepping<N> {
         for s in 1..=8 {
             let x = |offset: f64| {
                 SVector::<f64, N>::from_fn(|i, _| {
-                    (std::f64::consts::PI * (s as f64 * (0.61803398875 + 0.1 * i as f64) + offset)).sin() * 3.0
+                    (std::f64::consts::PI * (s as f64 * (0.61803398875 + 0.1 * i as f64) + offset))
+                        .sin()
+                        * 3.0
                 })
             };
             let (q1, dq1, q2) = (x(0.0), x(0.3), x(0.7));
@@ -210,7 +227,9 @@ impl<const N: usize> AdaptiveBackstepping<N> {
         }
         let present = |size: &[f64]| {
             let largest = size.iter().copied().fold(0.0, f64::max);
-            (0..len).filter(|&m| size[m] > 1e-9 * largest).collect::<Vec<_>>()
+            (0..len)
+                .filter(|&m| size[m] > 1e-9 * largest)
+                .collect::<Vec<_>>()
         };
         let det_terms = present(&det_size);
         let adj_terms = present(&adj_size);
@@ -232,8 +251,20 @@ impl<const N: usize> AdaptiveBackstepping<N> {
     pub fn estimates_of(&self, chain: &Chain<N>) -> Vec<f64> {
         let b = self.base.of(chain);
         let monomials = self.monomials.evaluate(&b);
-        let scaled = |terms: &[usize]| terms.iter().map(|&m| monomials[m] * self.scale).collect::<Vec<_>>();
-        [b.clone(), scaled(&self.det_terms), scaled(&self.rate_terms), scaled(&self.rate_terms), scaled(&self.det_terms)].concat()
+        let scaled = |terms: &[usize]| {
+            terms
+                .iter()
+                .map(|&m| monomials[m] * self.scale)
+                .collect::<Vec<_>>()
+        };
+        [
+            b.clone(),
+            scaled(&self.det_terms),
+            scaled(&self.rate_terms),
+            scaled(&self.rate_terms),
+            scaled(&self.det_terms),
+        ]
+        .concat()
     }
 
     /// The estimates of D̄ = μ det D(q1) that θ̂2 and θ̂5 give (Y2 θ̂2, Y2 θ̂5), which the
@@ -251,7 +282,13 @@ impl<const N: usize> AdaptiveBackstepping<N> {
     /// model's kinematics, e.g. the plant's), at the state x, estimates z and the signals
     /// the law reported there.
     pub fn lyapunov(&self, truth: &Chain<N>, x: &State<N>, z: &[f64], signals: &Signals<N>) -> f64 {
-        self.lyapunov_with(&self.estimates_of(truth), &truth.mass_matrix(&x.q1), x, z, signals)
+        self.lyapunov_with(
+            &self.estimates_of(truth),
+            &truth.mass_matrix(&x.q1),
+            x,
+            z,
+            signals,
+        )
     }
 
     fn lyapunov_with(
@@ -268,21 +305,24 @@ impl<const N: usize> AdaptiveBackstepping<N> {
         let q2_error = x.q2 - signals.q2d.map_or(x.q2, |q| q[0]);
         let e2 = signals.e2.unwrap_or_else(SVector::zeros);
         let det = self.scale * determinant(*d);
-        let estimates: f64 = self
-            .split(z)
+        let estimates: f64 = z
             .iter()
-            .zip(self.split(star))
-            .zip(self.gains.gamma)
-            .map(|((hat, star), gamma)| {
-                let error: f64 = hat.iter().zip(star).map(|(a, b)| (a - b) * (a - b)).sum();
-                match (error, gamma) {
-                    (0.0, _) => 0.0,
-                    (_, 0.0) => f64::INFINITY,
-                    _ => 0.5 * error / gamma,
-                }
+            .zip(star)
+            .zip(&self.gamma)
+            .map(|((hat, star), &gamma)| match (hat - star, gamma) {
+                (0.0, _) => 0.0,
+                (_, 0.0) => f64::INFINITY,
+                (error, _) => 0.5 * error * error / gamma,
             })
             .sum();
         v_r + 0.5 * det * (q2_error.norm_squared() + e2.norm_squared()) + estimates
+    }
+
+    /// Γ of (37)–(49), one entry per estimate: Γi diag(max(θ̂(0)², 10⁻³ max θ̂(0)²)) for
+    /// group i, with θ̂(0) the nominal model's estimates. Relative scaling makes Γi
+    /// dimensionless: the estimates range from 10⁻² (kg·m²) to 10² (monomials over det D).
+    pub fn adaptation_gains(&self) -> &[f64] {
+        &self.gamma
     }
 
     fn split<'a, T>(&self, z: &'a [T]) -> [&'a [T]; 5] {
@@ -325,11 +365,11 @@ impl<const N: usize> AdaptiveBackstepping<N> {
         let ddq1r = ddq1d - lambda.component_mul(&q1_error_rate);
         let s1 = q1_error_rate + lambda.component_mul(&q1_error);
         let mut u_r = -lift::<T, N>(&self.rigid.damping).component_mul(&s1);
-        let gamma = self.gains.gamma[0];
         let theta1_rate = columns
             .iter()
             .zip(point.theta)
-            .map(|(c, &theta)| {
+            .zip(&self.gamma)
+            .map(|((c, &theta), &gamma)| {
                 let y = mat_vec(&c.d, &ddq1r) + mat_vec(&c.coriolis(&point.dq1), &dq1r) + c.g;
                 u_r += y * theta;
                 -y.dot(&s1) * gamma
@@ -368,7 +408,11 @@ impl<const N: usize> AdaptiveBackstepping<N> {
             theta: &theta,
         };
         let p = self
-            .rigid_terms(&self.base.columns(&self.model.chain, &q1), &along, reference)
+            .rigid_terms(
+                &self.base.columns(&self.model.chain, &q1),
+                &along,
+                reference,
+            )
             .q2d
             .map(|v| v.eps);
         let lifted: Vec<InertiaJet<Dual<T>, N>> = columns.iter().map(lift_jet).collect();
@@ -376,7 +420,9 @@ impl<const N: usize> AdaptiveBackstepping<N> {
         let q = SMatrix::from_fn(|i, j| {
             let by = Point {
                 q1: point.q1.map(Dual::from_re),
-                dq1: SVector::from_fn(|k, _| Dual::new(point.dq1[k], if k == j { T::one() } else { T::zero() })),
+                dq1: SVector::from_fn(|k, _| {
+                    Dual::new(point.dq1[k], if k == j { T::one() } else { T::zero() })
+                }),
                 q2: point.q2.map(Dual::from_re),
                 dt: Dual::from_re(point.dt),
                 theta: &theta,
@@ -405,7 +451,10 @@ impl<const N: usize> AdaptiveBackstepping<N> {
         for i in 0..N {
             for j in 0..N {
                 let entry: Vec<T> = d_dot.iter().map(|m| m[(j, i)]).collect();
-                for (a, b) in det_rate.iter_mut().zip(self.monomials.mul_linear(&entry, &adj[i][j])) {
+                for (a, b) in det_rate
+                    .iter_mut()
+                    .zip(self.monomials.mul_linear(&entry, &adj[i][j]))
+                {
                     *a += b;
                 }
             }
@@ -447,16 +496,24 @@ impl<const N: usize> AdaptiveBackstepping<N> {
     /// Y2 θ̂ ≤ δ, faded out linearly up to 2δ (a smooth projection onto the half-space
     /// Y2(q1) θ ≥ δ). Whenever λ > 0, Y2 θ̂ ≤ 2δ ≤ D̄* so that the term λ Y2 θ̃ it adds to
     /// V̇_BBa is ≤ 0. Returns whether it acted.
-    fn project(&self, rate: &mut [f64], gamma: f64, y2: &[f64], y2_rate: &[f64], theta: &[f64]) -> bool {
+    fn project(
+        &self,
+        rate: &mut [f64],
+        gamma: &[f64],
+        y2: &[f64],
+        y2_rate: &[f64],
+        theta: &[f64],
+    ) -> bool {
         let delta = self.gains.det_bound;
         let weight = (2.0 - dot(y2, theta) / delta).clamp(0.0, 1.0);
         let drift = dot(y2, rate) + dot(y2_rate, theta);
-        if weight == 0.0 || drift >= 0.0 || gamma == 0.0 {
+        let reach: f64 = y2.iter().zip(gamma).map(|(y, g)| g * y * y).sum();
+        if weight == 0.0 || drift >= 0.0 || reach == 0.0 {
             return false;
         }
-        let lambda = weight * -drift / (gamma * dot(y2, y2));
-        for (r, y) in rate.iter_mut().zip(y2) {
-            *r += lambda * gamma * y;
+        let lambda = weight * -drift / reach;
+        for ((r, y), g) in rate.iter_mut().zip(y2).zip(gamma) {
+            *r += lambda * g * y;
         }
         true
     }
@@ -483,7 +540,7 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
             theta: z,
         };
         let m = self.motor_terms(&columns, &point, reference);
-        let gamma = self.gains.gamma;
+        let [_, gamma2, gamma3, gamma4, gamma5] = self.split(&self.gamma);
         let [_, theta2, _, theta4, theta5] = self.split(z);
         let groups = self.groups();
         let (rate1, rest) = z_dot.split_at_mut(groups[0]);
@@ -492,12 +549,12 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
         let (rate4, rate5) = rest.split_at_mut(groups[3]);
         rate1.copy_from_slice(&m.rigid.theta1_rate);
         let e2d_q2 = m.e2d.dot(&m.q2_error);
-        for (r, y) in rate2.iter_mut().zip(&m.y2) {
-            *r = gamma[1] * y * e2d_q2;
+        for ((r, y), g) in rate2.iter_mut().zip(&m.y2).zip(gamma2) {
+            *r = g * y * e2d_q2;
         }
-        self.project(rate2, gamma[1], &m.y2, &m.y2_rate, theta2);
-        for (r, y) in rate3.iter_mut().zip(&m.y3) {
-            *r = gamma[2] * y.dot(&m.q2_error);
+        self.project(rate2, gamma2, &m.y2, &m.y2_rate, theta2);
+        for ((r, y), g) in rate3.iter_mut().zip(&m.y3).zip(gamma3) {
+            *r = g * y.dot(&m.q2_error);
         }
 
         // ė2d = R + S q̈1: e2d along the flow with q̈1 = 0 and with q̈1 = e_j.
@@ -507,7 +564,9 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
             .zip(rate1.iter().chain(rate2.iter()).chain(rate3.iter()))
             .map(|(&v, &d)| Dual64::new(v, d))
             .collect();
-        let jet = |v: &SVector<f64, N>, d: &SVector<f64, N>| SVector::from_fn(|i, _| Dual64::new(v[i], d[i]));
+        let jet = |v: &SVector<f64, N>, d: &SVector<f64, N>| {
+            SVector::from_fn(|i, _| Dual64::new(v[i], d[i]))
+        };
         let q1 = jet(&x.q1, &x.dq1);
         let columns_along = self.base.columns(chain, &q1);
         let e2d_rate = |a: &SVector<f64, N>| {
@@ -518,7 +577,9 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
                 dt: Dual64::new(0.0, 1.0),
                 theta: &theta,
             };
-            self.motor_terms(&columns_along, &along, reference).e2d.map(|v| v.eps)
+            self.motor_terms(&columns_along, &along, reference)
+                .e2d
+                .map(|v| v.eps)
         };
         let r = e2d_rate(&SVector::zeros());
         let s = SMatrix::<f64, N, N>::from_columns(&std::array::from_fn::<_, N, _>(|j| {
@@ -539,14 +600,14 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
             w += y * *theta;
         }
         let w = w * -dot(&m.y2, theta5).recip();
-        for (r, y) in rate4.iter_mut().zip(&y4) {
-            *r = gamma[3] * y.dot(&e2);
+        for ((r, y), g) in rate4.iter_mut().zip(&y4).zip(gamma4) {
+            *r = g * y.dot(&e2);
         }
         let w_e2 = w.dot(&e2);
-        for (r, y) in rate5.iter_mut().zip(&m.y2) {
-            *r = gamma[4] * y * w_e2;
+        for ((r, y), g) in rate5.iter_mut().zip(&m.y2).zip(gamma5) {
+            *r = g * y * w_e2;
         }
-        self.project(rate5, gamma[4], &m.y2, &m.y2_rate, theta5);
+        self.project(rate5, gamma5, &m.y2, &m.y2_rate, theta5);
 
         let v = w - m.q2_error;
         let a1 = self.model.link_acceleration(x);
@@ -561,11 +622,16 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
             e2: Some(e2),
             lyapunov: 0.0,
             lyapunov_rate: -weighted(&de, &g.damping, &de)
-                - weighted(&e, &g.lambda.component_mul(&g.lambda).component_mul(&g.damping), &e)
+                - weighted(
+                    &e,
+                    &g.lambda.component_mul(&g.lambda).component_mul(&g.damping),
+                    &e,
+                )
                 - m.q2_error.norm_squared()
                 - e2.norm_squared(),
         };
-        signals.lyapunov = self.lyapunov_with(&self.nominal, &chain.mass_matrix(&x.q1), x, z, &signals);
+        signals.lyapunov =
+            self.lyapunov_with(&self.nominal, &chain.mass_matrix(&x.q1), x, z, &signals);
         Output {
             u: self.model.spring_torque(x) + self.model.rotor_inertia.component_mul(&v),
             signals,
@@ -603,7 +669,9 @@ fn dot<T: Real>(a: &[T], b: &[T]) -> T {
 fn determinant<const N: usize>(mut a: SMatrix<f64, N, N>) -> f64 {
     let mut det = 1.0;
     for j in 0..N {
-        let pivot = (j..N).max_by(|&x, &y| a[(x, j)].abs().total_cmp(&a[(y, j)].abs())).unwrap_or(j);
+        let pivot = (j..N)
+            .max_by(|&x, &y| a[(x, j)].abs().total_cmp(&a[(y, j)].abs()))
+            .unwrap_or(j);
         if pivot != j {
             a.swap_rows(pivot, j);
             det = -det;

@@ -120,7 +120,8 @@ impl Monomials {
         d: &[SMatrix<T, N, N>],
     ) -> (Vec<T>, [[Vec<T>; N]; N]) {
         let all: Vec<usize> = (0..N).collect();
-        let without = |i: usize| -> Vec<usize> { all.iter().copied().filter(|&j| j != i).collect() };
+        let without =
+            |i: usize| -> Vec<usize> { all.iter().copied().filter(|&j| j != i).collect() };
         // adj_ji = (−1)^(i+j) det(D without row i and column j).
         let adj: [[Vec<T>; N]; N] = std::array::from_fn(|j| {
             std::array::from_fn(|i| {
