@@ -152,13 +152,14 @@ fn a_campaign_with_a_divergence_reports_it_and_goes_on() {
     assert_eq!(run.code, 0, "{}", run.stderr);
     let rows: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
     let rows = rows.as_array().unwrap();
-    assert_eq!(rows.len(), 6);
+    assert_eq!(rows.len(), 7);
     let diverged: Vec<&str> = rows
         .iter()
         .filter(|r| !r["diverged_at"].is_null())
         .map(|r| r["controller"].as_str().unwrap())
         .collect();
-    assert_eq!(diverged, ["backstepping"]);
+    // (25) and the adaptive (50) are high-gain at set B: sampled at 1 kHz both blow up.
+    assert_eq!(diverged, ["backstepping", "adaptive-backstepping"]);
 }
 
 /// Runs with bad input and returns the one line it printed.
@@ -179,7 +180,7 @@ fn error_of(args: &[&str], code: i32) -> String {
 fn bad_command_lines_get_one_line_errors() {
     assert_eq!(
         error_of(&["--controller", "pid"], 1),
-        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity)"
+        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
     );
     let engine = error_of(&["--engine", "bullet"], 2);
     assert!(
@@ -208,7 +209,7 @@ fn bad_command_lines_get_one_line_errors() {
     );
     assert_eq!(
         error_of(&["--csv", "x.csv"], 1),
-        "flexjoint: --csv needs a single --controller, got 6"
+        "flexjoint: --csv needs a single --controller, got 7"
     );
 }
 
