@@ -18,9 +18,9 @@
 //! ```
 //!
 //! Re-derived from V_2a (32), V_3a, V_4a (42) and V_BBa (47): the scan's update-law
-//! signs are right for θ̃ = θ̂ − θ* (the paper's (˜·) = (ˆ·) − (·)*); its (36) omits
-//! the known K s1, which is kept out of θ3 here. K s1 and K (q2 − q1) are known and stay
-//! out of the parameter vectors.
+//! signs are right for θ̃ = θ̂ − θ* (the paper's (˜·) = (ˆ·) − (·)*): V̇_BBa equals (50)
+//! along simulated trajectories (tests/adaptive.rs). The paper folds the known K s1 into
+//! Y3 θ3* (34); here K s1 and K (q2 − q1) stay out of the parameter vectors.
 //!
 //! The unknowns are the base parameters b of [`BaseParameters`] (θ1 = b) and monomials
 //! of b of degree n (θ2, θ5: det D) and n − 1 and n (θ3, θ4), those that the sampled
@@ -36,6 +36,11 @@
 //! own estimate at q = 0, a constant rescaling of the paper's weights. In SI units on
 //! arm.md's arm det D ≈ 0.002 kg²m⁴, which would make the motor loop of this law some
 //! 1/det D ≈ 500–900 s⁻¹ fast; with μ it runs at the unit rates of (25).
+//!
+//! Signals: `lyapunov` is V_BBa with the nominal model taken as the truth (exact when the
+//! nominal model is the plant); [`AdaptiveBackstepping::lyapunov`] takes the true chain.
+//! The law never needs q̇2d or q̈2d themselves; `q2d` reports q̇2d = P + Q a1 with the
+//! nominal model's a1, and q̈2d as zero.
 
 pub mod polynomial;
 
