@@ -4,44 +4,17 @@
 //! known-parameter laws.
 
 use std::hint::black_box;
-use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use flexjoint::control::{ControllerKind, Gains};
-use flexjoint::engine::continuous::Integrator;
-use flexjoint::engine::{Engine, Rk4Engine};
-use flexjoint::experiment::{Limits, Mode, Scenario, Timing, run};
-use flexjoint::reference::Reference;
-use flexjoint::robot::{Description, Plane, Plant};
 
-fn scenario(controller: ControllerKind) -> Scenario<2> {
-    let description =
-        Description::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("models/arm2.toml")).unwrap();
-    let plant = description
-        .robot::<2>(Plane::Horizontal, &[400.0, 450.0])
-        .unwrap();
-    let gains = Gains::new(&plant, &description.gains).unwrap();
-    let reference = Reference::paper();
-    Scenario {
-        start: Scenario::paper_start(&plant, &reference),
-        model: plant.clone(),
-        plant,
-        gains,
-        reference,
-        controller,
-        duration: 10.0,
-        timing: Timing {
-            mode: Mode::Sampled,
-            rate: 1000.0,
-            max_dt: 1e-3,
-            integrator: Integrator::default(),
-        },
-        limits: Limits::default(),
-        effects: Vec::new(),
-        seed: 1,
-        stop: Default::default(),
-    }
-}
+mod common;
+
+use flexjoint::control::ControllerKind;
+use flexjoint::engine::{Engine, Rk4Engine};
+use flexjoint::experiment::run;
+use flexjoint::robot::Plant;
+
+use common::scenario;
 
 fn laws(c: &mut Criterion) {
     let mut group = c.benchmark_group("control");

@@ -98,7 +98,7 @@ struct NoiseArgs {
     /// Seed of the noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Law(s): all, or comma-separated names.
+    /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -125,7 +125,7 @@ struct RobustnessArgs {
     /// Simulated time per run, s.
     #[arg(long, default_value_t = 10.0)]
     duration: f64,
-    /// Law(s): all (every flexible-joint law; the rigid baseline has no nominal run on
+    /// Law(s): all (the paper's five flexible-joint laws; the rigid baseline has no nominal run on
     /// the flexible MuJoCo arm), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
@@ -150,7 +150,7 @@ struct SamplingArgs {
     /// Largest final |q̃1| of a converged run, rad.
     #[arg(long, default_value_t = 1e-3)]
     tolerance: f64,
-    /// Law(s): all, or comma-separated names.
+    /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -427,7 +427,7 @@ fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
         rate: args.rate,
         duration: args.duration,
         seed: args.seed,
-        controllers: parse_controllers(&args.controller)?,
+        controllers: study_controllers(&args.controller, study::paper::controllers())?,
     };
     let setup = args.study.setup("noise")?;
     let result = study::noise::run(&setup, &options)?;
@@ -457,10 +457,7 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
         parameter_error: (args.parameter_error != 0.0).then_some(args.parameter_error),
         rate: args.rate,
         duration: args.duration,
-        controllers: match args.controller.as_str() {
-            "all" => study::paper_order(),
-            spec => parse_controllers(spec)?,
-        },
+        controllers: study_controllers(&args.controller, study::paper_order())?,
     };
     let setup = args.study.setup("robustness")?;
     let result = study::robustness::run(&setup, &options)?;
@@ -486,7 +483,7 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
         steps: args.steps,
         duration: args.duration,
         tolerance: args.tolerance,
-        controllers: parse_controllers(&args.controller)?,
+        controllers: study_controllers(&args.controller, study::paper::controllers())?,
         ..Default::default()
     };
     let setup = args.study.setup("sampling")?;
@@ -696,6 +693,18 @@ fn positive(option: &str, value: f64) -> anyhow::Result<()> {
         Ok(())
     } else {
         bail!("{option} must be positive, got {value}")
+    }
+}
+
+/// A study's `--controller`: `all` is the study's own set (`default`), else the named laws.
+fn study_controllers(
+    spec: &str,
+    default: Vec<ControllerKind>,
+) -> anyhow::Result<Vec<ControllerKind>> {
+    if spec == "all" {
+        Ok(default)
+    } else {
+        parse_controllers(spec)
     }
 }
 

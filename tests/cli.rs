@@ -255,7 +255,7 @@ fn bad_study_options_get_one_line_errors() {
     );
     assert_eq!(
         error_of(&["noise", "--controller", "pid"], 1),
-        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity)"
+        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
     );
     assert_eq!(
         error_of(&["robustness", "--effects", "wind"], 1),
@@ -288,4 +288,58 @@ fn bad_study_options_get_one_line_errors() {
         ),
         "flexjoint: cannot write /proc/flexjoint: No such file or directory (os error 2)"
     );
+}
+
+/// The adaptive law's over-parametrisation outgrows long chains: a 6-joint spatial chain
+/// is refused before anything runs, not a panic.
+#[test]
+fn the_adaptive_law_refuses_a_chain_it_cannot_parametrise() {
+    let dir = scratch("cli-six-joints");
+    let axes = ["0 0 1", "0 1 0", "0 1 0", "0 0 1", "0 1 0", "0 0 1"];
+    let mut urdf =
+        String::from("<?xml version=\"1.0\"?>\n<robot name=\"six\">\n  <link name=\"base\"/>\n");
+    let mut toml = String::from("name = \"six\"\nurdf = \"six.urdf\"\n");
+    let mut parent = "base".to_string();
+    for (i, axis) in axes.iter().enumerate() {
+        urdf += &format!(
+            "  <joint name=\"j{i}\" type=\"revolute\"><parent link=\"{parent}\"/><child link=\"l{i}\"/>\
+             <origin xyz=\"0 0 0.2\"/><axis xyz=\"{axis}\"/><limit effort=\"10\" velocity=\"10\" lower=\"-3\" upper=\"3\"/></joint>\n\
+             <link name=\"l{i}\"><inertial><origin xyz=\"0.05 0.02 0.1\"/><mass value=\"1\"/>\
+             <inertia ixx=\"0.01\" iyy=\"0.012\" izz=\"0.008\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>\n"
+        );
+        toml += &format!("[[joints]]\nname = \"j{i}\"\nrotor_inertia = 0.01\nstiffness = 100.0\n");
+        parent = format!("l{i}");
+    }
+    urdf += "</robot>\n";
+    std::fs::write(dir.join("six.urdf"), urdf).unwrap();
+    std::fs::write(dir.join("six.toml"), toml).unwrap();
+    let model = dir.join("six.toml");
+    let message = error_of(
+        &[
+            "--model",
+            model.to_str().unwrap(),
+            "--controller",
+            "adaptive-backstepping",
+            "--no-mcap",
+        ],
+        1,
+    );
+    assert!(
+        message.starts_with("flexjoint: adaptive-backstepping: the adaptive law would need about ")
+            && message.ends_with(
+                "parameter estimates for 36 base parameters and 6 joints (at most 20000)"
+            ),
+        "{message}"
+    );
+    // The other laws run on it.
+    let run = flexjoint(&[
+        "--model",
+        model.to_str().unwrap(),
+        "--controller",
+        "passivity",
+        "--duration",
+        "0.01",
+        "--no-mcap",
+    ]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
 }

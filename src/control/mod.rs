@@ -91,7 +91,23 @@ impl ControllerKind {
         self == ControllerKind::SlotineLi
     }
 
-    /// Builds the law on its nominal model.
+    /// Whether the law can be built on `model`: every law can but the adaptive one,
+    /// whose over-parametrisation outgrows long chains. Campaigns ask before they run,
+    /// so that [`ControllerKind::build`] never fails on user input.
+    pub fn fits<const N: usize>(
+        self,
+        model: &FlexibleJointRobot<N>,
+        gains: &Gains<N>,
+    ) -> Result<(), adaptive::AdaptiveError> {
+        match self {
+            ControllerKind::AdaptiveBackstepping => {
+                adaptive::AdaptiveBackstepping::try_new(model, gains).map(|_| ())
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Builds the law on its nominal model ([`ControllerKind::fits`] says whether it can).
     pub fn build<const N: usize>(
         self,
         model: &FlexibleJointRobot<N>,

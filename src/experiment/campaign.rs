@@ -333,6 +333,13 @@ impl ForDof for Execute<'_> {
     fn call<const N: usize>(self) -> Self::Output {
         let request = self.0;
         let specs = request.specs();
+        // A law that does not fit the robot says so before any file is opened.
+        for spec in &specs {
+            let scenario = request.scenario::<N>(spec.controller, &spec.stiffness)?;
+            spec.controller
+                .fits(&scenario.model, &scenario.gains)
+                .map_err(|e| CampaignError::Options(format!("{}: {e}", spec.controller.name())))?;
+        }
         let log = match &request.mcap {
             Some(path) => Some(McapLog::create(
                 path,

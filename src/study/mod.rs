@@ -157,20 +157,19 @@ impl Setup {
     }
 }
 
-/// The flexible-joint laws in the paper's panel order (Figs 4 and 5: (a) backstepping
-/// (25), (b) robustified backstepping (26), (c) decoupling (24), (d) modified
-/// passivity (28)), then the others.
+/// The paper's flexible-joint laws in its panel order (Figs 4 and 5: (a) backstepping
+/// (25), (b) robustified backstepping (26), (c) decoupling (24), (d) modified passivity
+/// (28), (e) Lozano–Brogliato (27)). The adaptive law (50) is not among them yet: from
+/// wrong estimates it does not meet its convergence target (issue 6), and in continuous
+/// time at the stiff set it takes minutes per run; pass it by name to a study.
 pub fn paper_order() -> Vec<ControllerKind> {
-    let first = [
+    vec![
         ControllerKind::Backstepping,
         ControllerKind::BacksteppingRobust,
         ControllerKind::Decoupling,
         ControllerKind::Passivity,
-    ];
-    let rest = ControllerKind::ALL
-        .into_iter()
-        .filter(|k| !k.is_rigid() && !first.contains(k));
-    first.into_iter().chain(rest).collect()
+        ControllerKind::PassivityLb,
+    ]
 }
 
 /// Least-squares slope of log y against log x over the points with y > 0: the growth
