@@ -439,12 +439,7 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     positive("--rate", args.rate)?;
     positive("--duration", args.duration)?;
-    if !(args.parameter_error > -1.0 && args.parameter_error.is_finite()) {
-        bail!(
-            "--parameter-error must be above -1 (the model's masses stay positive), got {}",
-            args.parameter_error
-        );
-    }
+    parameter_error(args.parameter_error)?;
     let effects = match args.effects.as_str() {
         "all" => Effect::defaults(),
         list => list
@@ -579,12 +574,7 @@ impl RunArgs {
         positive("--dt", self.dt)?;
         positive("--rtol", self.rtol)?;
         positive("--atol", self.atol)?;
-        if !(self.parameter_error > -1.0 && self.parameter_error.is_finite()) {
-            bail!(
-                "--parameter-error must be above -1 (the model's masses stay positive), got {}",
-                self.parameter_error
-            );
-        }
+        parameter_error(self.parameter_error)?;
         let description = Description::load(&self.model)?;
         let controllers = parse_controllers(&self.controller)?;
         let stiffness_sets = if self.stiffness.is_empty() {
@@ -686,6 +676,16 @@ fn interruption() -> anyhow::Result<Arc<AtomicUsize>> {
             .context("cannot install the signal handlers")?;
     }
     Ok(stop)
+}
+
+/// A relative error of the controllers' link parameters: above −1, so that the masses
+/// of their model stay positive.
+fn parameter_error(value: f64) -> anyhow::Result<()> {
+    if value > -1.0 && value.is_finite() {
+        Ok(())
+    } else {
+        bail!("--parameter-error must be above -1 (the model's masses stay positive), got {value}")
+    }
 }
 
 fn positive(option: &str, value: f64) -> anyhow::Result<()> {
