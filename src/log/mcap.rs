@@ -1,5 +1,5 @@
 //! MCAP recordings for Foxglove: one file per command (a campaign of runs), written
-//! while the runs proceed, chunked and zstd-compressed, with a summary section and
+//! while the runs proceed, chunked and lz4-compressed (the cheapest codec Foxglove reads), with a summary section and
 //! indexes, so that Foxglove and the mcap readers can seek.
 //!
 //! Time: every message's log time, publish time and embedded stamp is simulation time
