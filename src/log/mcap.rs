@@ -1,6 +1,7 @@
 //! MCAP recordings for Foxglove: one file per command (a campaign of runs), written
-//! while the runs proceed, chunked and lz4-compressed (the cheapest codec Foxglove reads), with a summary section and
-//! indexes, so that Foxglove and the mcap readers can seek.
+//! while the runs proceed, chunked and lz4-compressed (the cheapest codec Foxglove
+//! reads), with a summary section and indexes, so that Foxglove and the mcap readers
+//! can seek.
 //!
 //! Time: every message's log time, publish time and embedded stamp is simulation time
 //! plus [`EPOCH`] (1 s), because some readers take a log time of 0 for "unset".
