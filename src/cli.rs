@@ -66,13 +66,13 @@ struct PaperArgs {
     #[command(flatten)]
     study: StudyArgs,
     /// Values of k in the continuity sweep K = k·K₀ (0: no sweep).
-    #[arg(long, default_value_t = 31)]
+    #[arg(long, default_value_t = study::continuity::Options::default().points)]
     points: usize,
     /// Largest k of the sweep.
-    #[arg(long, default_value_t = 1e5)]
+    #[arg(long, default_value_t = study::continuity::Options::default().k_max)]
     k_max: f64,
     /// Integrator steps per run of the sweep; a stiff run's horizon ends where they run out.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = study::continuity::Options::default().step_budget)]
     step_budget: usize,
     /// Write no MCAP recording.
     #[arg(long)]
@@ -90,13 +90,13 @@ struct NoiseArgs {
     #[arg(long, value_delimiter = ',', default_value = "0,1e-6,1e-5,1e-4,1e-3")]
     levels: Vec<f64>,
     /// Control rate, Hz.
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = study::noise::Options::default().rate)]
     rate: f64,
     /// Simulated time per run, s.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = study::noise::Options::default().duration)]
     duration: f64,
     /// Seed of the noise.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = study::noise::Options::default().seed)]
     seed: u64,
     /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
@@ -115,15 +115,15 @@ struct RobustnessArgs {
     #[arg(
         long,
         value_name = "E",
-        default_value_t = 0.2,
+        default_value_t = study::robustness::Options::default().parameter_error.unwrap_or(0.0),
         allow_negative_numbers = true
     )]
     parameter_error: f64,
     /// Control rate, Hz.
-    #[arg(long, default_value_t = 1000.0)]
+    #[arg(long, default_value_t = study::robustness::Options::default().rate)]
     rate: f64,
     /// Simulated time per run, s.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = study::robustness::Options::default().duration)]
     duration: f64,
     /// Law(s): all (the paper's five flexible-joint laws; the rigid baseline has no nominal run on
     /// the flexible MuJoCo arm), or comma-separated names.
@@ -136,19 +136,19 @@ struct SamplingArgs {
     #[command(flatten)]
     study: StudyArgs,
     /// Lowest rate searched, Hz.
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, default_value_t = study::sampling::Options::default().min_rate)]
     min_rate: f64,
     /// Highest rate searched, Hz.
-    #[arg(long, default_value_t = 1e5)]
+    #[arg(long, default_value_t = study::sampling::Options::default().max_rate)]
     max_rate: f64,
     /// Bisection steps on log(rate).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = study::sampling::Options::default().steps)]
     steps: usize,
     /// Simulated time per run, s.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = study::sampling::Options::default().duration)]
     duration: f64,
     /// Largest final |q̃1| of a converged run, rad.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = study::sampling::Options::default().tolerance)]
     tolerance: f64,
     /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
