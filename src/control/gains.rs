@@ -49,6 +49,11 @@ pub struct AdaptiveGains {
     /// min_q det D / det D̂(0). Default 0.1: robust to link masses and inertias overestimated
     /// up to a factor 2 (det D scales as their square).
     pub det_bound: f64,
+    /// c of the motor steps (36), (45): q̃2 and e2 decay at c per unit of D̄ (the
+    /// generalised gain of (25) in ../shared/design/controllers.md §2), so that
+    /// V̇_BBa = … − c|q̃2|² − c|e2|². Errors in θ̂2 … θ̂5 act on q̃2 and e2 as
+    /// disturbances that c rejects. Default 10.
+    pub motor_gain: f64,
 }
 
 /// Every law's gains for one robot.
@@ -123,6 +128,7 @@ impl<const N: usize> Gains<N> {
                     }
                 },
                 det_bound: positive("det_bound", file.det_bound.unwrap_or(0.1))?,
+                motor_gain: positive("adaptive_c", file.adaptive_c.unwrap_or(10.0))?,
             },
         })
     }
@@ -142,6 +148,7 @@ impl<const N: usize> Gains<N> {
             ("b2", v(&self.passivity.damping)),
             ("adaptation_gains", format!("{:?}", self.adaptive.gamma)),
             ("det_bound", self.adaptive.det_bound.to_string()),
+            ("adaptive_c", self.adaptive.motor_gain.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("gains.{k}"), v))

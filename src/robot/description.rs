@@ -240,6 +240,8 @@ pub struct GainFile {
     pub adaptation_gains: Option<Vec<f64>>,
     /// δ of the adaptive law's projection, in units of the nominal det D(0).
     pub det_bound: Option<f64>,
+    /// c of the adaptive law's motor steps.
+    pub adaptive_c: Option<f64>,
 }
 
 #[derive(Deserialize)]

@@ -8,19 +8,26 @@
 //! (29) K q2d = K q1 + Y1 θ̂1 − B1 s1           Y1 θ1* = D q̈1r + C q̇1r + g
 //! (31) D ṡ1 + (C + B1) s1 = K q̃2 + Y1 θ̃1
 //! (34) Y3 θ3* = ½ dD̄/dt q̃2 − D̄ q̇2d            (q̇2d contains q̈1 = D⁻¹ r: D̄ q̇2d is polynomial)
-//! (36) Y2 θ̂2 e2d = −Y3 θ̂3 − K s1 − q̃2         Y2 θ2* = D̄, e2 = q̇2 − e2d
+//! (36) Y2 θ̂2 e2d = −Y3 θ̂3 − K s1 − c q̃2       Y2 θ2* = D̄, e2 = q̇2 − e2d
 //! (44) Y4 θ4* = −D̄ ė2d + ½ dD̄/dt e2            (ė2d contains q̈1 too)
-//! (45) Y2 θ̂5 w = −Y4 θ̂4 − e2,   v = −q̃2 + w,   u = J v + K (q2 − q1)
+//! (45) Y2 θ̂5 w = −Y4 θ̂4 − c e2,   v = −q̃2 + w,   u = J v + K (q2 − q1)
 //! (37) θ̂̇1 = −Γ1 Y1ᵀ s1    (40) θ̂̇2 = Γ2 Y2ᵀ e2dᵀq̃2    (39) θ̂̇3 = Γ3 Y3ᵀ q̃2
 //! (48) θ̂̇4 = Γ4 Y4ᵀ e2     (49) θ̂̇5 = Γ5 Y2ᵀ wᵀe2       (θ̂2, θ̂5 projected, Remark 7)
 //! (47) V_BBa = V_R + ½ D̄ |q̃2|² + ½ D̄ |e2|² + Σ_i ½ θ̃iᵀ Γi⁻¹ θ̃i
-//! (50) V̇_BBa = −q̃̇1ᵀB1q̃̇1 − q̃1ᵀΛ1²B1q̃1 − |q̃2|² − |e2|²   (≤ with the projection active)
+//! (50) V̇_BBa = −q̃̇1ᵀB1q̃̇1 − q̃1ᵀΛ1²B1q̃1 − c|q̃2|² − c|e2|²   (≤ with the projection active)
 //! ```
 //!
 //! Re-derived from V_2a (32), V_3a, V_4a (42) and V_BBa (47): the scan's update-law
 //! signs are right for θ̃ = θ̂ − θ* (the paper's (˜·) = (ˆ·) − (·)*): V̇_BBa equals (50)
 //! along simulated trajectories (tests/adaptive.rs). The paper folds the known K s1 into
 //! Y3 θ3* (34); here K s1 and K (q2 − q1) stay out of the parameter vectors.
+//!
+//! c is the motor-loop gain of [`AdaptiveGains::motor_gain`] (the paper's c = 1, the
+//! generalisation of (25) in controllers.md §2): the estimate errors of θ̂2 … θ̂5 enter
+//! the q̃2 and e2 equations as disturbances, e.g. D̄ q̃̇2 = −c q̃2 − Y3 θ̃3 + …, which c
+//! rejects while the estimates adapt. From estimates off by +50 % and −50 % at
+//! K = diag(1, 4), |q̃1| after 20 s is 5.9e-3 and 3.8e-2 with c = 1, 1.7e-3 and 1.7e-2
+//! with the default c = 10 (tests/adaptive.rs).
 //!
 //! The unknowns are the base parameters b of [`BaseParameters`] (θ1 = b) and monomials
 //! of b of degree n (θ2, θ5: det D) and n − 1 and n (θ3, θ4), those that the sampled
@@ -477,7 +484,8 @@ impl<const N: usize> AdaptiveBackstepping<N> {
             })
             .collect();
         let [_, theta2, theta3, _, _] = self.split(point.theta);
-        let mut e2d = rigid.s1.component_mul(&lift(&self.model.stiffness)) + q2_error;
+        let mut e2d = rigid.s1.component_mul(&lift(&self.model.stiffness))
+            + q2_error * T::from(self.gains.motor_gain);
         for (y, &theta) in y3.iter().zip(theta3) {
             e2d += y * theta;
         }
@@ -600,7 +608,8 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
                 e2 * (0.5 * m.det_rate[k]) - r * m.det[k] - s * adj_rk
             })
             .collect();
-        let mut w = e2;
+        let c = self.gains.motor_gain;
+        let mut w = e2 * c;
         for (y, theta) in y4.iter().zip(theta4) {
             w += y * *theta;
         }
@@ -632,8 +641,8 @@ impl<const N: usize> Controller<N> for AdaptiveBackstepping<N> {
                     &g.lambda.component_mul(&g.lambda).component_mul(&g.damping),
                     &e,
                 )
-                - m.q2_error.norm_squared()
-                - e2.norm_squared(),
+                - c * m.q2_error.norm_squared()
+                - c * e2.norm_squared(),
         };
         signals.lyapunov =
             self.lyapunov_with(&self.nominal, &chain.mass_matrix(&x.q1), x, z, &signals);
