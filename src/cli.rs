@@ -35,7 +35,8 @@ pub struct Cli {
 enum Command {
     /// Run controllers on an engine and print a summary per run.
     Run(RunArgs),
-    /// Reproduce Section 5 (Figs 4 and 5, metrics, MCAP) and the continuity sweep in K.
+    /// Reproduce Section 5 (Figs 4 and 5, metrics, MCAP), the continuity sweep in K and
+    /// the benefit of adaptation (the laws with ±50 % link-parameter errors).
     Paper(PaperArgs),
     /// Noise sensitivity: torque roughness against noise on the measured state.
     Noise(NoiseArgs),
@@ -111,22 +112,24 @@ struct RobustnessArgs {
     /// at their default strengths.
     #[arg(long, value_name = "NAME[=VALUE],…|all", default_value = "all")]
     effects: String,
-    /// Relative error of the controllers' link parameters for its own column (0: none).
+    /// Relative errors of the controllers' link parameters, comma-separated, a column each
+    /// (0: no column).
     #[arg(
         long,
-        value_name = "E",
-        default_value_t = study::robustness::Options::default().parameter_error.unwrap_or(0.0),
+        value_name = "E,…",
+        value_delimiter = ',',
+        default_values_t = study::robustness::Options::default().parameter_errors,
         allow_negative_numbers = true
     )]
-    parameter_error: f64,
+    parameter_error: Vec<f64>,
     /// Control rate, Hz.
     #[arg(long, default_value_t = study::robustness::Options::default().rate)]
     rate: f64,
     /// Simulated time per run, s.
     #[arg(long, default_value_t = study::robustness::Options::default().duration)]
     duration: f64,
-    /// Law(s): all (the paper's five flexible-joint laws; the rigid baseline has no nominal run on
-    /// the flexible MuJoCo arm), or comma-separated names.
+    /// Law(s): all (the paper's five flexible-joint laws and adaptive-backstepping; the rigid
+    /// baseline has no nominal run on the flexible MuJoCo arm), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -242,7 +245,7 @@ struct RunArgs {
     #[arg(long, value_enum, default_value_t = EngineArg::Analytic)]
     engine: EngineArg,
     /// Law(s): all, or comma-separated names among slotine-li, decoupling, backstepping,
-    /// backstepping-robust, passivity-lb, passivity.
+    /// backstepping-robust, passivity-lb, passivity, adaptive-backstepping.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
     /// Joint stiffness: a set of the model file (e.g. A, B) or values k1,k2,… in N·m/rad.
@@ -382,12 +385,19 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     };
     // The comparison and the sweep share the cores: the sweep fills them while the
     // comparison's longest runs finish.
-    let (rows, sweep) = rayon::join(
-        || study::paper::run(&setup, !args.no_mcap),
+    let ((rows, adaptation), sweep) = rayon::join(
+        || {
+            rayon::join(
+                || study::paper::run(&setup, !args.no_mcap),
+                || study::adaptation::run(&setup),
+            )
+        },
         || (args.points > 0).then(|| study::continuity::run(&setup, None, &options)),
     );
     let rows = rows?;
     let mut files = study::paper::write_outputs(&setup, &rows)?;
+    let adaptation = adaptation?;
+    files.extend(adaptation.write(&setup)?);
     if !args.no_mcap {
         files.push(setup.file("paper.mcap")?);
     }
@@ -439,7 +449,9 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     positive("--rate", args.rate)?;
     positive("--duration", args.duration)?;
-    parameter_error(args.parameter_error)?;
+    for &e in &args.parameter_error {
+        parameter_error(e)?;
+    }
     let effects = match args.effects.as_str() {
         "all" => Effect::defaults(),
         list => list
@@ -449,10 +461,17 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     };
     let options = study::robustness::Options {
         effects,
-        parameter_error: (args.parameter_error != 0.0).then_some(args.parameter_error),
+        parameter_errors: args
+            .parameter_error
+            .into_iter()
+            .filter(|&e| e != 0.0)
+            .collect(),
         rate: args.rate,
         duration: args.duration,
-        controllers: study_controllers(&args.controller, study::paper_order())?,
+        controllers: study_controllers(
+            &args.controller,
+            study::robustness::Options::default().controllers,
+        )?,
     };
     let setup = args.study.setup("robustness")?;
     let result = study::robustness::run(&setup, &options)?;

@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use flexjoint::control::ControllerKind;
 use flexjoint::control::adaptive::AdaptiveBackstepping;
-use flexjoint::control::{Controller, Gains};
+use flexjoint::control::{AdaptiveGains, Controller, Gains};
 use flexjoint::experiment::Scenario;
 use flexjoint::reference::Reference;
 use flexjoint::robot::{BaseParameters, Chain, FlexibleJointRobot, Plane, Plant, State};
@@ -28,8 +28,9 @@ const GAMMA: [[f64; 5]; 2] = [[10.0, 0.1, 0.1, 0.1, 0.01], [10.0, 1e-3, 1e-3, 1e
 /// The horizon of the runs from estimates off by ±50 %, s.
 const CONVERGENCE_TIME: f64 = 20.0;
 
-/// The bound on |q̃1(CONVERGENCE_TIME)| those runs reach, rad.
-const FINAL_ERROR: f64 = 0.1;
+/// The bound on |q̃1(CONVERGENCE_TIME)| those runs reach, rad (measured 1.7e-3 from +50 %
+/// and 1.7e-2 from −50 %; the issue's target is 1e-3).
+const FINAL_ERROR: f64 = 0.03;
 
 /// A run of the adaptive law on `plant` with estimates from the plant's links scaled by
 /// `scale`, and the law itself for the checks.
@@ -126,16 +127,32 @@ fn with_true_parameters_and_no_adaptation_it_tracks() {
 
 /// (c), (d) From estimates off by +50 % and −50 % at K = diag(1, 4), |q̃1| falls from
 /// 0.28 rad to below [`FINAL_ERROR`] by [`CONVERGENCE_TIME`] (the issue's target, 1e-3
-/// within 20 s, is not reached with the default gains: measured 5.9e-3 and 3.8e-2); the
-/// estimates never leave the projection set (estimated D̄ ≥ δ) and stay in the ball that
-/// V_BBa(t) ≤ V_BBa(0) implies: Σ_k ½(θ̂k − θk*)²/Γk ≤ V_BBa(0) for each group.
+/// within 20 s, is not reached with the default gains); the estimates never leave the
+/// projection set (estimated D̄ ≥ δ) and stay in the ball that V_BBa(t) ≤ V_BBa(0)
+/// implies: Σ_k ½(θ̂k − θk*)²/Γk ≤ V_BBa(0) for each group. The default motor-loop gain
+/// c = 10 leaves at most 0.6 of the final error that the paper's c = 1 leaves (measured
+/// 1.7e-3 against 5.9e-3, 1.7e-2 against 3.8e-2).
 #[test]
 fn converges_from_estimates_off_by_half_and_keeps_them_bounded() {
     let (plant, gains) = arm2(&SETS[0], Plane::Horizontal);
+    let unit = Gains {
+        adaptive: AdaptiveGains {
+            motor_gain: 1.0,
+            ..gains.adaptive
+        },
+        ..gains
+    };
+    let final_error = |samples: &[Kept<2>]| samples.last().unwrap().output.signals.q1_error.norm();
     for scale in [1.5, 0.5] {
         let (law, samples) = run(&plant, &gains, scale, CONVERGENCE_TIME, 20.0);
         let label = format!("K = {:?}, estimates × {scale}", SETS[0]);
-        let end = samples.last().unwrap().output.signals.q1_error.norm();
+        let end = final_error(&samples);
+        let with_unit_gain = final_error(&run(&plant, &unit, scale, CONVERGENCE_TIME, 20.0).1);
+        assert!(
+            end < 0.6 * with_unit_gain,
+            "{label}: |q̃1(end)| = {end:e} with c = {}, {with_unit_gain:e} with c = 1",
+            gains.adaptive.motor_gain
+        );
         eprintln!(
             "{label}: |q̃1| < 1e-3 from t = {} s, |q̃1(end)| = {end:e}",
             settling_time(&samples, 1e-3)
@@ -264,4 +281,29 @@ fn the_3_dof_law_satisfies_its_lyapunov_identity() {
         (measured - rate).abs() < 1e-6 * rate.abs(),
         "arm3: dV_BBa/dt = {measured}, stated {rate}"
     );
+}
+
+/// Item 3 of the issue, the benefit of adaptation as a number: with every controller's
+/// link parameters off by +50 % or −50 % at K = diag(1, 4), the adaptive law's rms |q̃1|
+/// grows least over its run on the exact model (measured ratios 1.21 and 1.56; the
+/// paper's five laws 1.30–1.58 and 1.82–2.34, (24) diverges at −50 %).
+#[test]
+fn adaptation_loses_least_to_wrong_link_parameters() {
+    use flexjoint::study::adaptation;
+
+    let result = adaptation::run(&crate::util::study_setup("adaptation")).unwrap();
+    for error in [0.5, -0.5] {
+        let ours = result
+            .ratio(ControllerKind::AdaptiveBackstepping, error)
+            .unwrap();
+        assert!(ours.is_finite(), "(50) diverged at {error:+}");
+        for kind in adaptation::controllers() {
+            let theirs = result.ratio(kind, error).unwrap();
+            assert!(
+                kind == ControllerKind::AdaptiveBackstepping || theirs.is_nan() || ours < theirs,
+                "error {error:+}: (50) rms ratio {ours}, {} {theirs}",
+                kind.name()
+            );
+        }
+    }
 }

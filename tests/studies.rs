@@ -123,7 +123,7 @@ fn the_robustness_matrix_measures_each_effect_against_the_nominal_run() {
 
     let options = robustness::Options {
         effects: vec![Effect::Damping(0.01), Effect::Stiffness(1.1)],
-        parameter_error: Some(0.2),
+        parameter_errors: vec![0.2],
         duration: 2.0,
         controllers: vec![ControllerKind::Passivity],
         ..Default::default()

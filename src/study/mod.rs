@@ -1,11 +1,13 @@
 //! The paper's comparison and its extensions, as campaigns that write figures and
 //! tables: Section 5 ([`paper`]), the continuity in K of Section 4.1 ([`continuity`]),
+//! the benefit of adaptation of Section 4.2.1 ([`adaptation`]),
 //! noise sensitivity ([`noise`]), robustness to unmodelled effects ([`robustness`]) and
 //! the lowest zero-order-hold rate each law survives ([`sampling`]).
 //!
 //! Every study runs its independent runs in parallel (rayon) in a fixed order, so its
 //! results do not depend on the thread count; a progress bar shows on a terminal only.
 
+pub mod adaptation;
 pub mod continuity;
 pub mod noise;
 pub mod paper;
@@ -159,9 +161,9 @@ impl Setup {
 
 /// The paper's flexible-joint laws in its panel order (Figs 4 and 5: (a) backstepping
 /// (25), (b) robustified backstepping (26), (c) decoupling (24), (d) modified passivity
-/// (28), (e) Lozano–Brogliato (27)). The adaptive law (50) is not among them yet: from
-/// wrong estimates it does not meet its convergence target (issue 6), and in continuous
-/// time at the stiff set it takes minutes per run; pass it by name to a study.
+/// (28), (e) Lozano–Brogliato (27)). The adaptive law (50) is not one of them: the
+/// paper's Section 5 does not simulate it, and in continuous time at the stiff set it
+/// takes an hour per run; [`adaptation`] and the robustness matrix compare it.
 pub fn paper_order() -> Vec<ControllerKind> {
     vec![
         ControllerKind::Backstepping,

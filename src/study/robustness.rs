@@ -22,16 +22,17 @@ use crate::report::tables::{Table, sci};
 pub struct Options {
     /// The effects, one column each. Default: all, at their default strengths.
     pub effects: Vec<Effect>,
-    /// A column with the controllers' link masses and inertias off by this relative
-    /// error, if any. Default 0.2.
-    pub parameter_error: Option<f64>,
+    /// One column per relative error of the controllers' link masses and inertias (the
+    /// plant keeps the true ones). Default ±0.5, the adaptive law's test case: its row
+    /// against the other laws' rows is the benefit of adaptation.
+    pub parameter_errors: Vec<f64>,
     /// Control rate, Hz. Default 1000 (arm.md).
     pub rate: f64,
     /// Simulated time per run, s. Default 10.
     pub duration: f64,
-    /// The laws. Default: every flexible law. The rigid baseline has no nominal run
-    /// here: on MuJoCo it drives the flexible arm (and diverges, non-collocated), while
-    /// its analytic side is the rigid robot.
+    /// The laws. Default: the paper's five flexible laws and the adaptive law (50). The
+    /// rigid baseline has no nominal run here: on MuJoCo it drives the flexible arm (and
+    /// diverges, non-collocated), while its analytic side is the rigid robot.
     pub controllers: Vec<ControllerKind>,
 }
 
@@ -39,10 +40,13 @@ impl Default for Options {
     fn default() -> Options {
         Options {
             effects: Effect::defaults(),
-            parameter_error: Some(0.2),
+            parameter_errors: vec![0.5, -0.5],
             rate: 1000.0,
             duration: 10.0,
-            controllers: super::paper_order(),
+            controllers: super::paper_order()
+                .into_iter()
+                .chain([ControllerKind::AdaptiveBackstepping])
+                .collect(),
         }
     }
 }
@@ -63,7 +67,7 @@ pub struct Column {
 pub struct Robustness {
     /// The options it ran with.
     pub options: Options,
-    /// The nominal column first, then one per effect and the parameter error.
+    /// The nominal column first, then one per effect and per parameter error.
     pub columns: Vec<Column>,
     /// The MuJoCo rows of each column, in campaign order (stiffness sets × laws).
     pub rows: Vec<Vec<Row>>,
@@ -80,7 +84,7 @@ const MEASURES: [(&str, Measure); 3] = [
 ];
 
 impl Options {
-    /// The columns: nominal, each effect, the parameter error.
+    /// The columns: nominal, each effect, each parameter error.
     pub fn columns(&self) -> Vec<Column> {
         let nominal = Column {
             label: "nominal".into(),
@@ -92,7 +96,7 @@ impl Options {
             effects: vec![*e],
             parameter_error: 0.0,
         });
-        let parameters = self.parameter_error.map(|p| Column {
+        let parameters = self.parameter_errors.iter().map(|&p| Column {
             label: format!("link parameters {:+}%", 100.0 * p),
             effects: Vec::new(),
             parameter_error: p,
