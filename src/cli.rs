@@ -383,8 +383,8 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
         step_budget: args.step_budget,
         ..Default::default()
     };
-    // The comparison and the sweep share the cores: the sweep fills them while the
-    // comparison's longest runs finish.
+    // The comparison, the adaptation campaign and the sweep share the cores: the sweep
+    // fills them while the campaigns' longest runs finish.
     let ((rows, adaptation), sweep) = rayon::join(
         || {
             rayon::join(
