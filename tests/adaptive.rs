@@ -289,7 +289,7 @@ fn the_3_dof_law_satisfies_its_lyapunov_identity() {
 /// paper's five laws 1.30–1.58 and 1.82–2.34, (24) diverges at −50 %).
 #[test]
 fn adaptation_loses_least_to_wrong_link_parameters() {
-    use flexjoint::study::adaptation;
+    use flexjoint::study::{adaptation, flexible_laws};
 
     let result = adaptation::run(&crate::util::study_setup("adaptation")).unwrap();
     for error in [0.5, -0.5] {
@@ -297,7 +297,7 @@ fn adaptation_loses_least_to_wrong_link_parameters() {
             .ratio(ControllerKind::AdaptiveBackstepping, error)
             .unwrap();
         assert!(ours.is_finite(), "(50) diverged at {error:+}");
-        for kind in adaptation::controllers() {
+        for kind in flexible_laws() {
             let theirs = result.ratio(kind, error).unwrap();
             assert!(
                 kind == ControllerKind::AdaptiveBackstepping || theirs.is_nan() || ours < theirs,

@@ -12,7 +12,7 @@
 
 use std::path::PathBuf;
 
-use super::{Setup, StudyError, paper_order, write};
+use super::{Setup, StudyError, flexible_laws, write};
 use crate::control::ControllerKind;
 use crate::experiment::campaign;
 use crate::experiment::{Mode, Timing};
@@ -27,14 +27,6 @@ pub const DURATION: f64 = 20.0;
 /// the first, 0, is every law's reference run.
 pub const PARAMETER_ERRORS: [f64; 3] = [0.0, 0.5, -0.5];
 
-/// The laws: the paper's five in its panel order, then the adaptive law.
-pub fn controllers() -> Vec<ControllerKind> {
-    paper_order()
-        .into_iter()
-        .chain([ControllerKind::AdaptiveBackstepping])
-        .collect()
-}
-
 /// The study's results: one campaign per parameter error, rows in the same order.
 #[derive(Clone, Debug)]
 pub struct Adaptation {
@@ -47,7 +39,7 @@ pub fn run(setup: &Setup) -> Result<Adaptation, StudyError> {
     let sets: Vec<_> = setup.stiffness_sets().into_iter().take(1).collect();
     let results = setup.parallel("adaptation", &PARAMETER_ERRORS, |&error| {
         let mut request = setup.request(
-            controllers(),
+            flexible_laws(),
             sets.clone(),
             Timing::paper(Mode::Continuous),
             DURATION,

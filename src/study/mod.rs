@@ -174,6 +174,15 @@ pub fn paper_order() -> Vec<ControllerKind> {
     ]
 }
 
+/// The paper's five laws in its panel order, then the adaptive law (50): the laws that
+/// the comparisons with wrong link parameters run.
+pub fn flexible_laws() -> Vec<ControllerKind> {
+    paper_order()
+        .into_iter()
+        .chain([ControllerKind::AdaptiveBackstepping])
+        .collect()
+}
+
 /// Least-squares slope of log y against log x over the points with y > 0: the growth
 /// exponent of y ∝ x^p.
 pub fn log_slope(points: &[(f64, f64)]) -> Option<f64> {

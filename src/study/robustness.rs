@@ -43,10 +43,7 @@ impl Default for Options {
             parameter_errors: vec![0.5, -0.5],
             rate: 1000.0,
             duration: 10.0,
-            controllers: super::paper_order()
-                .into_iter()
-                .chain([ControllerKind::AdaptiveBackstepping])
-                .collect(),
+            controllers: super::flexible_laws(),
         }
     }
 }
