@@ -46,49 +46,71 @@ pub fn split_jet<const N: usize>(v: &SVector<Dual2_64, N>) -> [SVector<f64, N>; 
     [v.map(|x| x.re), v.map(|x| x.v1), v.map(|x| x.v2)]
 }
 
-/// Solves `A x = b` for a symmetric positive-definite `A` (a mass matrix) by an LDLᵀ
-/// factorisation, for any scalar. A non-positive pivot (a non-physical inertia) yields
-/// non-finite entries, which the engines report as divergence.
+/// The LDLᵀ factorisation of a symmetric positive-definite matrix (a mass matrix), for
+/// any scalar: factored once, solved against as many right-hand sides as needed. A
+/// non-positive pivot (a non-physical inertia) yields non-finite entries, which the
+/// engines report as divergence.
+#[derive(Clone, Copy, Debug)]
+pub struct Ldl<T: Real, const N: usize> {
+    /// Unit lower-triangular L below the diagonal.
+    l: SMatrix<T, N, N>,
+    /// The diagonal of D.
+    d: SVector<T, N>,
+}
+
+impl<T: Real, const N: usize> Ldl<T, N> {
+    /// Factors `a` (only its lower triangle is read).
+    pub fn new(a: &SMatrix<T, N, N>) -> Ldl<T, N> {
+        let mut l = SMatrix::<T, N, N>::zeros();
+        let mut d = SVector::<T, N>::zeros();
+        for j in 0..N {
+            let mut dj = a[(j, j)];
+            for k in 0..j {
+                dj -= l[(j, k)] * l[(j, k)] * d[k];
+            }
+            d[j] = dj;
+            for i in j + 1..N {
+                let mut lij = a[(i, j)];
+                for k in 0..j {
+                    lij -= l[(i, k)] * l[(j, k)] * d[k];
+                }
+                l[(i, j)] = lij / dj;
+            }
+        }
+        Ldl { l, d }
+    }
+
+    /// x with A x = b.
+    pub fn solve(&self, b: &SVector<T, N>) -> SVector<T, N> {
+        let l = &self.l;
+        let mut x = *b;
+        for i in 0..N {
+            for k in 0..i {
+                let lik = l[(i, k)];
+                let xk = x[k];
+                x[i] -= lik * xk;
+            }
+        }
+        for i in 0..N {
+            x[i] /= self.d[i];
+        }
+        for i in (0..N).rev() {
+            for k in i + 1..N {
+                let lki = l[(k, i)];
+                let xk = x[k];
+                x[i] -= lki * xk;
+            }
+        }
+        x
+    }
+}
+
+/// Solves `A x = b` for a symmetric positive-definite `A` by [`Ldl`].
 pub fn solve_spd<T: Real, const N: usize>(
     a: &SMatrix<T, N, N>,
     b: &SVector<T, N>,
 ) -> SVector<T, N> {
-    // Unit lower-triangular L (below the diagonal) and diagonal d, stored in one matrix.
-    let mut l = SMatrix::<T, N, N>::zeros();
-    let mut d = SVector::<T, N>::zeros();
-    for j in 0..N {
-        let mut dj = a[(j, j)];
-        for k in 0..j {
-            dj -= l[(j, k)] * l[(j, k)] * d[k];
-        }
-        d[j] = dj;
-        for i in j + 1..N {
-            let mut lij = a[(i, j)];
-            for k in 0..j {
-                lij -= l[(i, k)] * l[(j, k)] * d[k];
-            }
-            l[(i, j)] = lij / dj;
-        }
-    }
-    let mut x = *b;
-    for i in 0..N {
-        for k in 0..i {
-            let lik = l[(i, k)];
-            let xk = x[k];
-            x[i] -= lik * xk;
-        }
-    }
-    for i in 0..N {
-        x[i] /= d[i];
-    }
-    for i in (0..N).rev() {
-        for k in i + 1..N {
-            let lki = l[(k, i)];
-            let xk = x[k];
-            x[i] -= lki * xk;
-        }
-    }
-    x
+    Ldl::new(a).solve(b)
 }
 
 #[cfg(test)]

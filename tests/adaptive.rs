@@ -222,7 +222,7 @@ fn the_mechanical_regressor_reproduces_the_dynamics() {
         let rebuilt = chain
             .with_inertial_parameters(&chain.inertial_parameters())
             .unwrap();
-        for (a, b) in rebuilt.links.iter().zip(&chain.links) {
+        for (a, b) in rebuilt.links().iter().zip(chain.links()) {
             assert!((a.mass - b.mass).abs() < 1e-15 && (a.com - b.com).amax() < 1e-15);
             assert!(
                 (a.inertia - b.inertia).amax() < 1e-15,

@@ -39,7 +39,14 @@ fn row(controller: ControllerKind, set: &str) -> &'static Row {
 /// Relative tolerance of the golden comparison. The runs are deterministic (fixed
 /// order, no reduction across threads), so a change beyond it is a change of the
 /// numerics; the absolute floor covers measures that are zero to rounding.
-const GOLDEN_RTOL: f64 = 1e-6;
+///
+/// The campaign integrates at rtol = 1e-9, which leaves its measures accurate to about
+/// 1e-6 relative, not to rounding: Σ|Δu| of (25) at set B moves by 1.3e-6 between
+/// rtol = 1e-9 and 1e-10, and by 1.4e-6 when the same dynamics are evaluated by other
+/// but equivalent arithmetic (the recursive kernels against the Jacobian-based D and
+/// ∂D/∂q: the adaptive step control picks other steps). The tolerance sits above that
+/// accuracy and far below what any change of the model or of a law moves.
+const GOLDEN_RTOL: f64 = 1e-5;
 const GOLDEN_ATOL: f64 = 1e-12;
 
 #[test]

@@ -6,6 +6,7 @@ mod adaptive;
 mod cli;
 mod convergence;
 mod jets;
+mod kernels;
 mod model;
 #[cfg(feature = "mujoco")]
 mod mujoco;

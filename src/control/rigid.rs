@@ -1,12 +1,13 @@
 //! The rigid part every scheme shares (Slotine & Li 1988), eqs. (7)–(9), and the rigid
 //! Slotine–Li baseline law.
 
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 
 use super::{Controller, Gains, Output, RigidGains, Signals};
 use crate::reference::Jet;
-use crate::robot::{FlexibleJointRobot, InertiaJet, LinkMotion, State};
-use crate::scalar::{Real, lift, mat_vec, split_jet, time_jet};
+use crate::robot::dynamics::Pose;
+use crate::robot::{Chain, FlexibleJointRobot, LinkMotion, State};
+use crate::scalar::{Real, lift, split_jet, time_jet};
 
 /// The Slotine–Li terms at one instant, for any scalar.
 #[derive(Clone, Copy, Debug)]
@@ -21,32 +22,31 @@ pub struct SlotineLiTerms<T: Real, const N: usize> {
     pub ddq1r: SVector<T, N>,
     /// u_R = D q̈1r + C(q1, q̇1) q̇1r + g − B1 s1 (9), with q̇1r = q̇1d − Λ1 q̃1.
     pub u_r: SVector<T, N>,
-    /// D(q1).
-    pub d: SMatrix<T, N, N>,
 }
 
-/// Eqs. (7), (9) for any scalar: evaluated on time jets they give u̇_R and ü_R.
+/// Eqs. (7), (9) for any scalar, at the configuration `pose` of q1: evaluated on time
+/// jets they give u̇_R and ü_R. The term D q̈1r + C q̇1r + g is
+/// [`Chain::slotine_li_torque`], two RNEA passes.
 pub fn slotine_li<T: Real, const N: usize>(
-    inertia: &InertiaJet<T, N>,
+    chain: &Chain<N>,
+    pose: &Pose<T, N>,
     gains: &RigidGains<N>,
-    [q1, dq1]: [&SVector<T, N>; 2],
-    [q1d, dq1d, ddq1d]: [&SVector<T, N>; 3],
+    dq1: &SVector<T, N>,
+    [q1_error, dq1d, ddq1d]: [&SVector<T, N>; 3],
 ) -> SlotineLiTerms<T, N> {
     let lambda = lift::<T, N>(&gains.lambda);
-    let q1_error = q1 - q1d;
     let q1_error_rate = dq1 - dq1d;
-    let dq1r = dq1d - lambda.component_mul(&q1_error);
+    let dq1r = dq1d - lambda.component_mul(q1_error);
     let ddq1r = ddq1d - lambda.component_mul(&q1_error_rate);
-    let s1 = q1_error_rate + lambda.component_mul(&q1_error);
-    let u_r = mat_vec(&inertia.d, &ddq1r) + mat_vec(&inertia.coriolis(dq1), &dq1r) + inertia.g
+    let s1 = q1_error_rate + lambda.component_mul(q1_error);
+    let u_r = chain.slotine_li_torque(pose, dq1, &dq1r, &ddq1r)
         - lift::<T, N>(&gains.damping).component_mul(&s1);
     SlotineLiTerms {
-        q1_error,
+        q1_error: *q1_error,
         q1_error_rate,
         s1,
         ddq1r,
         u_r,
-        d: inertia.d,
     }
 }
 
@@ -80,20 +80,21 @@ impl<const N: usize> RigidPart<N> {
         reference: &Jet<N>,
         x: &State<N>,
     ) -> RigidPart<N> {
-        let LinkMotion { a1, j1, inertia } = robot.link_motion(x);
+        let LinkMotion { a1, j1, d } = robot.link_motion(x);
+        let q1 = time_jet(&x.q1, &x.dq1, &a1);
         let terms = slotine_li(
-            &inertia,
+            &robot.chain,
+            &robot.chain.pose(&q1),
             gains,
-            [&time_jet(&x.q1, &x.dq1, &a1), &time_jet(&x.dq1, &a1, &j1)],
+            &time_jet(&x.dq1, &a1, &j1),
             [
-                &reference.time_jet(0),
+                &(q1 - reference.time_jet(0)),
                 &reference.time_jet(1),
                 &reference.time_jet(2),
             ],
         );
         let q1_error = split_jet(&terms.q1_error);
         let s1 = split_jet(&terms.s1);
-        let d = terms.d.map(|v| v.re);
         let (e, de) = (q1_error[0], q1_error[1]);
         let s1_energy = 0.5 * s1[0].dot(&(d * s1[0]));
         RigidPart {
@@ -165,13 +166,16 @@ impl<const N: usize> SlotineLi<N> {
 
 impl<const N: usize> Controller<N> for SlotineLi<N> {
     fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
-        let inertia = self.model.chain.inertia_jet(&x.q1);
+        let chain = &self.model.chain;
+        let pose = chain.pose(&x.q1);
         let t = slotine_li(
-            &inertia,
+            chain,
+            &pose,
             &self.gains,
-            [&x.q1, &x.dq1],
-            [&reference.d[0], &reference.d[1], &reference.d[2]],
+            &x.dq1,
+            [&(x.q1 - reference.d[0]), &reference.d[1], &reference.d[2]],
         );
+        let d = chain.mass_matrix_crba(&pose);
         let j = &self.model.rotor_inertia;
         let g = &self.gains;
         let (e, de) = (t.q1_error, t.q1_error_rate);
@@ -185,7 +189,7 @@ impl<const N: usize> Controller<N> for SlotineLi<N> {
                 q2d: None,
                 s2: None,
                 e2: None,
-                lyapunov: 0.5 * s.dot(&(t.d * s))
+                lyapunov: 0.5 * s.dot(&(d * s))
                     + 0.5 * weighted(&s, j, &s)
                     + weighted(&e, &g.lambda.component_mul(&g.damping), &e),
                 lyapunov_rate: -weighted(&de, &g.damping, &de)

@@ -287,6 +287,7 @@ pub fn dispatch<F: ForDof>(dof: usize, f: F) -> F::Output {
         4 => f.call::<4>(),
         5 => f.call::<5>(),
         6 => f.call::<6>(),
+        7 => f.call::<7>(),
         _ => unreachable!("Description::load rejects chains of {dof} joints"),
     }
 }

@@ -1,13 +1,16 @@
 //! A serial chain of revolute joints: the rigid-link part of the Spong model.
 //!
-//! D(q), V(q) and the forward kinematics are written once, generic over the scalar, so
-//! that num-dual produces ∂D/∂q (hence the Christoffel symbols and C), g = ∇V and every
-//! time jet the controllers need. Hand-written closed forms exist only in tests, as
-//! cross-checks.
+//! The dynamics the plant and the laws evaluate are the recursive algorithms of
+//! [`super::dynamics`]. This module keeps the chain's description, its world-frame
+//! kinematics, and a second, independent way to the same quantities: D(q) from the link
+//! Jacobians and ∂D/∂q, g = ∇V by forward-mode AD ([`InertiaJet`]). That path is the
+//! adaptive law's (its regressor needs D and V per inertial parameter, see
+//! [`super::parameters`]) and the test oracle of the recursive algorithms.
 
 use nalgebra::{Isometry3, Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use num_dual::Dual;
 
+use super::dynamics::Body;
 use crate::scalar::Real;
 
 /// One revolute joint and the rigid body it moves (link i of the chain).
@@ -114,13 +117,13 @@ pub struct Frames<T: Real, const N: usize> {
 
 /// An n-link serial chain of revolute joints on a fixed base, with gravity.
 ///
-/// This is the model (immutable parameters); states are passed in.
+/// This is the model (immutable parameters); states are passed in. The constants of the
+/// recursive algorithms are derived from the links once, here.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Chain<const N: usize> {
-    /// The links from the base outwards.
-    pub links: [Link; N],
-    /// Gravitational acceleration in the base frame, m/s².
-    pub gravity: Vector3<f64>,
+    links: [Link; N],
+    gravity: Vector3<f64>,
+    bodies: [Body; N],
 }
 
 /// D(q), its partial derivatives and g(q) at one configuration: everything the
@@ -170,6 +173,35 @@ impl<T: Real, const N: usize> InertiaJet<T, N> {
 }
 
 impl<const N: usize> Chain<N> {
+    /// The chain of `links`, from the base outwards, under `gravity` (m/s², base frame).
+    pub fn new(links: [Link; N], gravity: Vector3<f64>) -> Chain<N> {
+        let bodies = std::array::from_fn(|i| Body::new(&links[i]));
+        Chain {
+            links,
+            gravity,
+            bodies,
+        }
+    }
+
+    /// The links from the base outwards.
+    pub fn links(&self) -> &[Link; N] {
+        &self.links
+    }
+
+    /// Gravitational acceleration in the base frame, m/s².
+    pub fn gravity(&self) -> Vector3<f64> {
+        self.gravity
+    }
+
+    /// The same chain with every link changed by `f`.
+    pub fn map_links(&self, f: impl FnMut(Link) -> Link) -> Chain<N> {
+        Chain::new(self.links.clone().map(f), self.gravity)
+    }
+
+    pub(super) fn bodies(&self) -> &[Body; N] {
+        &self.bodies
+    }
+
     /// Forward kinematics of every link, generic over the scalar.
     pub fn frames<T: Real>(&self, q: &SVector<T, N>) -> Frames<T, N> {
         let mut frames = Frames {
@@ -199,7 +231,8 @@ impl<const N: usize> Chain<N> {
         frames
     }
 
-    /// D(q) and V(q) from one forward-kinematics pass.
+    /// D(q) and V(q) from one forward-kinematics pass, by the link Jacobians: the oracle
+    /// of [`Chain::mass_matrix`] and [`Chain::potential`].
     ///
     /// D(q) = Σ_i m_i J_vᵢᵀ J_vᵢ + J_ωᵢᵀ R_i I_i R_iᵀ J_ωᵢ, with J_vᵢ column j
     /// = z_j × (c_i − o_j) and J_ωᵢ column j = z_j for j ≤ i; V(q) = −Σ_i m_i gᵀ c_i(q).
@@ -238,18 +271,19 @@ impl<const N: usize> Chain<N> {
         (d, potential)
     }
 
-    /// Link inertia matrix D(q).
+    /// Link inertia matrix D(q), by the composite-rigid-body algorithm.
     pub fn mass_matrix<T: Real>(&self, q: &SVector<T, N>) -> SMatrix<T, N, N> {
-        self.mass_matrix_and_potential(q).0
+        self.mass_matrix_crba(&self.pose(q))
     }
 
     /// Gravitational potential V(q), J.
     pub fn potential<T: Real>(&self, q: &SVector<T, N>) -> T {
-        self.mass_matrix_and_potential(q).1
+        self.potential_energy(&self.pose(q))
     }
 
-    /// D, ∂D/∂q and g = ∇V by forward-mode AD: one pass over `Dual<T>` per joint, each
-    /// seeded along one q_k.
+    /// D, ∂D/∂q and g = ∇V by forward-mode AD over the Jacobian-based D and V: one pass
+    /// over `Dual<T>` per joint, each seeded along one q_k. The oracle of the recursive
+    /// algorithms (O(n⁴) work where they are O(n) and O(n²)).
     pub fn inertia_jet<T: Real>(&self, q: &SVector<T, N>) -> InertiaJet<T, N> {
         let mut jet = [InertiaJet::zeros()];
         inertia_jets(q, &mut jet, |q| [self.mass_matrix_and_potential(q)]);

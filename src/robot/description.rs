@@ -314,7 +314,7 @@ pub struct Description {
 }
 
 /// The largest chain the harness is compiled for (see `experiment::dispatch`).
-pub const MAX_DOF: usize = 6;
+pub const MAX_DOF: usize = 7;
 
 impl Description {
     /// Loads a model TOML and the URDF it names (relative to the TOML's folder).
@@ -475,10 +475,10 @@ impl Description {
         }
         check_stiffness("stiffness", stiffness, N)?;
         Ok(FlexibleJointRobot {
-            chain: Chain {
-                links: std::array::from_fn(|i| self.links[i].clone()),
-                gravity: plane.gravity(),
-            },
+            chain: Chain::new(
+                std::array::from_fn(|i| self.links[i].clone()),
+                plane.gravity(),
+            ),
             rotor_inertia: SVector::from_column_slice(&self.rotor_inertia),
             stiffness: SVector::from_column_slice(stiffness),
         })

@@ -11,13 +11,14 @@
 
 pub mod chain;
 pub mod description;
+pub mod dynamics;
 pub mod mjcf;
 pub mod parameters;
 
-use nalgebra::SVector;
-use num_dual::Dual2_64;
+use nalgebra::{SMatrix, SVector};
+use num_dual::Dual64;
 
-use crate::scalar::{Real, lift, mat_vec, solve_spd, time_jet};
+use crate::scalar::{Ldl, lift, solve_spd};
 pub use chain::{Chain, Frames, InertiaJet, Link};
 pub use description::{Description, ModelError, Plane};
 pub use parameters::{BaseParameters, ParameterError};
@@ -89,8 +90,8 @@ pub struct LinkMotion<const N: usize> {
     pub a1: SVector<f64, N>,
     /// j1 = q1⁽³⁾, rad/s³.
     pub j1: SVector<f64, N>,
-    /// D(q1), ∂D/∂q1 and g(q1) with their first two time derivatives.
-    pub inertia: InertiaJet<Dual2_64, N>,
+    /// D(q1), kg·m².
+    pub d: SMatrix<f64, N, N>,
 }
 
 /// Anything an explicit integrator can advance: ẋ = f(x, u).
@@ -114,48 +115,45 @@ pub struct FlexibleJointRobot<const N: usize> {
 }
 
 impl<const N: usize> FlexibleJointRobot<N> {
-    /// a1 = q̈1 = D⁻¹ (K (q2 − q1) − C q̇1 − g), from (1), given the inertia jet of D
-    /// at q1; a function of (q1, q̇1, q2), for any scalar.
-    pub fn link_acceleration_with<T: Real>(
-        &self,
-        inertia: &InertiaJet<T, N>,
-        q1: &SVector<T, N>,
-        dq1: &SVector<T, N>,
-        q2: &SVector<T, N>,
-    ) -> SVector<T, N> {
-        let spring = (q2 - q1).component_mul(&lift(&self.stiffness));
+    /// a1 = q̈1 = D⁻¹ (K (q2 − q1) − C q̇1 − g) at the state x, from (1): CRBA and RNEA
+    /// over one forward kinematics, then LDLᵀ.
+    pub fn link_acceleration(&self, x: &State<N>) -> SVector<f64, N> {
+        let pose = self.chain.pose(&x.q1);
+        let bias = self.chain.rnea(&pose, &x.dq1, &SVector::zeros(), true);
         solve_spd(
-            &inertia.d,
-            &(spring - mat_vec(&inertia.coriolis(dq1), dq1) - inertia.g),
+            &self.chain.mass_matrix_crba(&pose),
+            &(self.spring_torque(x) - bias),
         )
     }
 
-    /// a1 = q̈1 at the state x.
-    pub fn link_acceleration(&self, x: &State<N>) -> SVector<f64, N> {
-        self.link_acceleration_with(&self.chain.inertia_jet(&x.q1), &x.q1, &x.dq1, &x.q2)
-    }
-
     /// The link motion along the flow at x, computed from the state without
-    /// differentiating a measurement: a1, j1 = q1⁽³⁾, and D, ∂D/∂q, g as second-order
-    /// time jets along q1(t) (seeded (q1, q̇1, a1)), which the controllers' u̇_R and ü_R
-    /// are made of.
+    /// differentiating a measurement: a1, j1 = q1⁽³⁾ and D(q1).
+    ///
+    /// Along the flow D(q1) a1 + C q̇1 + g = K (q2 − q1) holds at every instant, so its time
+    /// derivative gives D j1 = K (q̇2 − q̇1) − (Ḋ a1 + d/dt (C q̇1 + g)), and the bracket is the
+    /// dual part of one RNEA over dual numbers seeded along the flow, (q1 + ε q̇1,
+    /// q̇1 + ε a1, a1): Taylor mode through the recursion, one factorisation of D for both.
     pub fn link_motion(&self, x: &State<N>) -> LinkMotion<N> {
-        let a1 = self.link_acceleration(x);
-        let q1 = time_jet(&x.q1, &x.dq1, &a1);
-        let inertia = self.chain.inertia_jet(&q1);
-        // a1 on time jets: its first derivative is j1. (The second is not q1⁽⁴⁾: the
-        // seeds of q̇1 and q2 leave their second derivatives at zero.)
-        let zero = SVector::zeros();
-        let a1_jet = self.link_acceleration_with(
-            &inertia,
-            &q1,
-            &time_jet(&x.dq1, &a1, &zero),
-            &time_jet(&x.q2, &x.dq2, &zero),
+        let chain = &self.chain;
+        let pose = chain.pose(&x.q1);
+        let d = chain.mass_matrix_crba(&pose);
+        let ldl = Ldl::new(&d);
+        let bias = chain.rnea(&pose, &x.dq1, &SVector::zeros(), true);
+        let a1 = ldl.solve(&(self.spring_torque(x) - bias));
+        let along = |v: &SVector<f64, N>, dv: &SVector<f64, N>| {
+            SVector::<Dual64, N>::from_fn(|i, _| Dual64::new(v[i], dv[i]))
+        };
+        let rate = chain.rnea(
+            &chain.pose(&along(&x.q1, &x.dq1)),
+            &along(&x.dq1, &a1),
+            &lift(&a1),
+            true,
         );
+        let spring_rate = (x.dq2 - x.dq1).component_mul(&self.stiffness);
         LinkMotion {
             a1,
-            j1: a1_jet.map(|v| v.v1),
-            inertia,
+            j1: ldl.solve(&(spring_rate - rate.map(|r| r.eps))),
+            d,
         }
     }
 
@@ -172,7 +170,7 @@ impl<const N: usize> FlexibleJointRobot<N> {
     /// The state at rest with the springs preloaded to hold the links still at q1:
     /// q2 = q1 + K⁻¹ g(q1).
     pub fn rest_state(&self, q1: &SVector<f64, N>) -> State<N> {
-        let g = self.chain.inertia_jet(q1).g;
+        let g = self.chain.gravity_torque(&self.chain.pose(q1));
         State {
             q1: *q1,
             dq1: SVector::zeros(),
@@ -184,12 +182,14 @@ impl<const N: usize> FlexibleJointRobot<N> {
     /// The same robot with every link's mass and inertia tensor multiplied by `factor`
     /// (centres of mass, rotors and springs unchanged): a controller's wrong model.
     pub fn with_link_scale(&self, factor: f64) -> FlexibleJointRobot<N> {
-        let mut robot = self.clone();
-        for link in robot.chain.links.iter_mut() {
-            link.mass *= factor;
-            link.inertia *= factor;
+        FlexibleJointRobot {
+            chain: self.chain.map_links(|mut link| {
+                link.mass *= factor;
+                link.inertia *= factor;
+                link
+            }),
+            ..self.clone()
         }
-        robot
     }
 
     /// The rigid robot this one tends to as K → ∞: links and rotors locked together.
@@ -213,12 +213,13 @@ impl<const N: usize> Plant<N> for FlexibleJointRobot<N> {
 
     /// H = ½ q̇1ᵀDq̇1 + ½ q̇2ᵀJq̇2 + ½ (q2 − q1)ᵀK(q2 − q1) + V (Lemma 3: Ḣ = uᵀq̇2).
     fn energy(&self, x: &State<N>) -> f64 {
-        let (d, potential) = self.chain.mass_matrix_and_potential(&x.q1);
+        let pose = self.chain.pose(&x.q1);
+        let d = self.chain.mass_matrix_crba(&pose);
         let deflection = x.q2 - x.q1;
         0.5 * x.dq1.dot(&(d * x.dq1))
             + 0.5 * x.dq2.dot(&x.dq2.component_mul(&self.rotor_inertia))
             + 0.5 * deflection.dot(&deflection.component_mul(&self.stiffness))
-            + potential
+            + self.chain.potential_energy(&pose)
     }
 }
 
@@ -242,9 +243,13 @@ impl<const N: usize> RigidRobot<N> {
         dq: &SVector<f64, N>,
         u: &SVector<f64, N>,
     ) -> SVector<f64, N> {
-        let jet = self.chain.inertia_jet(q);
-        let inertia = jet.d + nalgebra::SMatrix::from_diagonal(&self.rotor_inertia);
-        solve_spd(&inertia, &(u - mat_vec(&jet.coriolis(dq), dq) - jet.g))
+        let pose = self.chain.pose(q);
+        let inertia =
+            self.chain.mass_matrix_crba(&pose) + SMatrix::from_diagonal(&self.rotor_inertia);
+        solve_spd(
+            &inertia,
+            &(u - self.chain.rnea(&pose, dq, &SVector::zeros(), true)),
+        )
     }
 }
 
@@ -261,9 +266,9 @@ impl<const N: usize> Plant<N> for RigidRobot<N> {
 
     /// ½ q̇ᵀ(D + J)q̇ + V.
     fn energy(&self, x: &State<N>) -> f64 {
-        let (d, potential) = self.chain.mass_matrix_and_potential(&x.q1);
-        0.5 * x.dq1.dot(&(d * x.dq1))
+        let pose = self.chain.pose(&x.q1);
+        0.5 * x.dq1.dot(&(self.chain.mass_matrix_crba(&pose) * x.dq1))
             + 0.5 * x.dq1.dot(&x.dq1.component_mul(&self.rotor_inertia))
-            + potential
+            + self.chain.potential_energy(&pose)
     }
 }

@@ -51,7 +51,7 @@ pub enum ParameterError {
 impl<const N: usize> Chain<N> {
     /// θ: the 10 inertial parameters of every link, base outwards (10 n).
     pub fn inertial_parameters(&self) -> Vec<f64> {
-        self.links
+        self.links()
             .iter()
             .flat_map(|link| {
                 let (m, c) = (link.mass, link.com);
@@ -83,8 +83,8 @@ impl<const N: usize> Chain<N> {
                 got: theta.len(),
             });
         }
-        let mut chain = self.clone();
-        for (link, p) in chain.links.iter_mut().zip(theta.chunks(PER_LINK)) {
+        let mut links = self.links().clone();
+        for (link, p) in links.iter_mut().zip(theta.chunks(PER_LINK)) {
             let not_physical = |what| ParameterError::NotPhysical {
                 link: link.name.clone(),
                 what,
@@ -103,7 +103,7 @@ impl<const N: usize> Chain<N> {
             }
             (link.mass, link.com, link.inertia) = (m, c, inertia);
         }
-        Ok(chain)
+        Ok(Chain::new(links, self.gravity()))
     }
 
     /// (D, V) at θ = e_k for every k = 0..10n, from one kinematics pass: the columns of
@@ -111,10 +111,10 @@ impl<const N: usize> Chain<N> {
     pub fn parameter_basis<T: Real>(&self, q: &SVector<T, N>) -> Vec<(SMatrix<T, N, N>, T)> {
         let f = self.frames(q);
         let mut basis = vec![(SMatrix::<T, N, N>::zeros(), T::zero()); PER_LINK * N];
-        let gravity = self.gravity.map(T::from);
+        let gravity = self.gravity().map(T::from);
         let mut v = [Vector3::<T>::zeros(); N];
         let mut w = [Vector3::<T>::zeros(); N];
-        for (i, link) in self.links.iter().enumerate() {
+        for (i, link) in self.links().iter().enumerate() {
             let column = &mut basis[PER_LINK * i..PER_LINK * (i + 1)];
             let rotated_gravity = mul3_transpose(&f.rotation[i], &gravity);
             column[0].1 = -dot3(&gravity, &f.origin[i]);

@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod chain;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -46,6 +48,15 @@ pub fn arm2(stiffness: &[f64; 2], plane: Plane) -> (FlexibleJointRobot<2>, Gains
 pub fn arm3(plane: Plane) -> (FlexibleJointRobot<3>, Gains<3>) {
     let d = description("arm3.toml");
     let robot = d.robot::<3>(plane, &d.stiffness_sets[1].stiffness).unwrap();
+    let gains = Gains::new(&robot, &d.gains).unwrap();
+    (robot, gains)
+}
+
+/// The generated spatial chain of `N` joints (util::chain), its stiff set, in `plane`.
+pub fn chain<const N: usize>(plane: Plane) -> (FlexibleJointRobot<N>, Gains<N>) {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("chain{N}"));
+    let d = Description::load(&chain::write_chain(&dir, N)).expect("the chain loads");
+    let robot = d.robot::<N>(plane, &d.stiffness_sets[1].stiffness).unwrap();
     let gains = Gains::new(&robot, &d.gains).unwrap();
     (robot, gains)
 }
