@@ -1,6 +1,6 @@
 <?xml version="1.0"?>
 <!-- The default arm of flexjoint: a light planar 2-DOF arm moving in the base x-y plane,
-     joint axes along z (../shared/design/arm.md). Each link is a uniform rod,
+     joint axes along z (docs/arm.md). Each link is a uniform rod,
      I = m l^2 / 12 about its centre of mass; the tiny moment about the rod axis (a rod of
      radius 2 cm) keeps the tensor physical for MuJoCo and plays no part in planar motion.
      Rotor inertias and joint stiffnesses are in arm2.toml. -->

@@ -50,7 +50,7 @@ pub struct AdaptiveGains {
     /// up to a factor 2 (det D scales as their square).
     pub det_bound: f64,
     /// c of the motor steps (36), (45): q̃2 and e2 decay at c per unit of D̄ (the
-    /// generalised gain of (25) in ../shared/design/controllers.md §2), so that
+    /// generalised gain of (25), (26) in docs/controllers.md), so that
     /// V̇_BBa = … − c|q̃2|² − c|e2|². Errors in θ̂2 … θ̂5 act on q̃2 and e2 as
     /// disturbances that c rejects. Default 10.
     pub motor_gain: f64,

@@ -23,7 +23,7 @@
 //! Y3 θ3* (34); here K s1 and K (q2 − q1) stay out of the parameter vectors.
 //!
 //! c is the motor-loop gain of [`AdaptiveGains::motor_gain`] (the paper's c = 1, the
-//! generalisation of (25) in controllers.md §2): the estimate errors of θ̂2 … θ̂5 enter
+//! generalisation of (25) in docs/controllers.md): the estimate errors of θ̂2 … θ̂5 enter
 //! the q̃2 and e2 equations as disturbances, e.g. D̄ q̃̇2 = −c q̃2 − Y3 θ̃3 + …, which c
 //! rejects while the estimates adapt. From estimates off by +50 % and −50 % at
 //! K = diag(1, 4), |q̃1| after 20 s is 5.9e-3 and 3.8e-2 with c = 1, 1.7e-3 and 1.7e-2
