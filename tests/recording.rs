@@ -90,12 +90,67 @@ struct Read {
 }
 
 impl Read {
+    /// Reads the recording at `path` and checks what every recording must satisfy to
+    /// replay in Foxglove: every chunk holds messages and their index, and the timeline
+    /// starts at the first sample (1 s).
     fn open(path: &Path) -> Read {
         let bytes = std::fs::read(path).unwrap();
         let summary = mcap::Summary::read(&bytes)
             .unwrap()
             .expect("the file has a summary section");
-        Read { bytes, summary }
+        let read = Read { bytes, summary };
+        read.check_chunks();
+        read
+    }
+
+    /// No chunk without messages: Foxglove takes an empty chunk's start time (0) as the
+    /// start of the timeline, and Foxglove Studio refuses a chunk without message indexes.
+    fn check_chunks(&self) {
+        let chunks = mcap::read::LinearReader::new(&self.bytes)
+            .unwrap()
+            .filter(|r| matches!(r, Ok(mcap::records::Record::Chunk { .. })))
+            .count();
+        assert_eq!(
+            chunks,
+            self.summary.chunk_indexes.len(),
+            "every chunk is indexed"
+        );
+        let mut indexed = 0;
+        for (i, chunk) in self.summary.chunk_indexes.iter().enumerate() {
+            let times: Vec<u64> = self
+                .summary
+                .stream_chunk(&self.bytes, chunk)
+                .unwrap()
+                .map(|m| m.unwrap().log_time)
+                .collect();
+            assert!(!times.is_empty(), "chunk {i} holds no message: {chunk:?}");
+            assert!(
+                !chunk.message_index_offsets.is_empty(),
+                "chunk {i} has no message index"
+            );
+            let entries: usize = self
+                .summary
+                .read_message_indexes(&self.bytes, chunk)
+                .unwrap()
+                .values()
+                .map(Vec::len)
+                .sum();
+            assert_eq!(entries, times.len(), "chunk {i}: every message is indexed");
+            indexed += entries;
+            assert_eq!(chunk.message_start_time, *times.iter().min().unwrap());
+            assert!(
+                chunk.message_start_time >= EPOCH,
+                "chunk {i} starts before 1 s"
+            );
+        }
+        let stats = self.summary.stats.as_ref().unwrap();
+        assert_eq!(indexed as u64, stats.message_count);
+        if stats.message_count > 0 {
+            assert_eq!(
+                stats.message_start_time, EPOCH,
+                "the timeline starts at the first sample, t = 0 at 1 s"
+            );
+        }
     }
 
     fn topics(&self) -> BTreeMap<String, (String, String)> {
@@ -525,6 +580,52 @@ fn an_unwritable_recording_path_is_an_error_before_anything_runs() {
     assert_eq!(
         run.stderr.trim_end(),
         "flexjoint: cannot write /nonexistent/dir/x.mcap: No such file or directory (os error 2)"
+    );
+}
+
+/// Metadata of a run that starts while another run's channels are open (runs start
+/// together in parallel) must not close a chunk that holds no message.
+#[test]
+fn runs_started_together_write_no_empty_chunk() {
+    let dir = scratch("recording-together");
+    let path = dir.join("together.mcap");
+    let d = description("arm2.toml");
+    let (robot, gains) = arm2(&SET_B, Plane::Horizontal);
+    let log = McapLog::create(&path, &d, &Provenance::default()).unwrap();
+    let scene = Scene::new(&d);
+    let info = |name: &str| RunInfo {
+        name: name.into(),
+        metadata: gains.describe(),
+        effects: ("analytic".into(), Vec::new()),
+        noise: false,
+    };
+    let laws = [ControllerKind::Passivity, ControllerKind::PassivityLb];
+    let mut logs: Vec<RunLog<2>> = ["passivity/B", "passivity_lb/B"]
+        .into_iter()
+        .map(|name| RunLog::<2>::new(&log, &scene, info(name)).unwrap())
+        .collect();
+    let outcomes: Vec<_> = laws
+        .into_iter()
+        .zip(logs.iter_mut())
+        .map(|(kind, recording)| run(&sampled(&robot, &gains, kind, 0.2), recording).unwrap())
+        .collect();
+    for ((kind, recording), outcome) in laws.into_iter().zip(logs).zip(outcomes) {
+        let row = flexjoint::report::Row::new(
+            kind,
+            &d.stiffness_sets[1],
+            Plane::Horizontal,
+            &sampled(&robot, &gains, kind, 0.2).timing,
+            0.2,
+            outcome,
+        );
+        recording.finish(&[row]).unwrap();
+    }
+    log.finish().unwrap();
+    let read = Read::open(&path);
+    assert_eq!(
+        read.summary.metadata_indexes.len(),
+        5,
+        "flexjoint, 2 runs, 2 summaries"
     );
 }
 

@@ -21,9 +21,10 @@
 //! | `/<run>/summary` | `SummaryMessage` | the run's measures, at its end, one per engine |
 //!
 //! Metadata records: `flexjoint` (version, git revision, command line, model files and
-//! their sha256, plane, mode, rates, integrator, duration, seed, effects, epoch) and
-//! `run <run>` (law, equation, stiffness, gains) and `summary <run>/<engine>`. Attachments:
-//! the URDF, the TOML and the MJCF files of the robot.
+//! their sha256, plane, mode, rates, integrator, duration, seed, effects, epoch), at the
+//! start; `run <run>` (law, equation, stiffness, gains) and `summary <run>/<engine>`,
+//! after the last message (see [`write_all`]). Attachments: the URDF, the TOML and the
+//! MJCF files of the robot.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -414,11 +415,22 @@ impl McapLog {
 
 /// The writer thread: applies the commands in order, then finishes the file when every
 /// sender is gone.
+///
+/// The mcap writer puts schema and channel records into the open chunk, opening one if
+/// needed, and closes the open chunk before a metadata record. A chunk that holds only
+/// schemas and channels has no message index and a message start time of 0, which
+/// Foxglove reads as the start of the timeline (or refuses the file). So no chunk is
+/// opened except by a message: a channel (and its schema) is written just before its
+/// first message, and the metadata records of the runs are kept until the last message
+/// is written. A channel that never gets a message is left out of the file.
 fn write_all(
     mut writer: mcap::Writer<BufWriter<File>>,
     commands: Receiver<Command>,
 ) -> Result<(), mcap::McapError> {
     let none = BTreeMap::new();
+    let mut schemas: HashMap<u16, (String, String, Vec<u8>)> = HashMap::new();
+    let mut channels: HashMap<u16, (u16, String, String)> = HashMap::new();
+    let mut metadata = Vec::new();
     for command in commands {
         match command {
             Command::Schema {
@@ -427,7 +439,7 @@ fn write_all(
                 encoding,
                 data,
             } => {
-                writer.add_schema_with_id(id, &name, &encoding, &data)?;
+                schemas.insert(id, (name, encoding, data));
             }
             Command::Channel {
                 id,
@@ -435,10 +447,16 @@ fn write_all(
                 topic,
                 encoding,
             } => {
-                writer.add_channel_with_id(id, schema, &topic, &encoding, &none)?;
+                channels.insert(id, (schema, topic, encoding));
             }
             Command::Messages(batch) => {
                 for m in &batch.messages {
+                    if let Some((schema, topic, encoding)) = channels.remove(&m.channel) {
+                        if let Some((name, schema_encoding, data)) = schemas.remove(&schema) {
+                            writer.add_schema_with_id(schema, &name, &schema_encoding, &data)?;
+                        }
+                        writer.add_channel_with_id(m.channel, schema, &topic, &encoding, &none)?;
+                    }
                     let header = mcap::records::MessageHeader {
                         channel_id: m.channel,
                         sequence: m.sequence,
@@ -448,8 +466,11 @@ fn write_all(
                     writer.write_to_known_channel(&header, &batch.data[m.bytes.clone()])?;
                 }
             }
-            Command::Metadata(metadata) => writer.write_metadata(&metadata)?,
+            Command::Metadata(record) => metadata.push(record),
         }
+    }
+    for record in &metadata {
+        writer.write_metadata(record)?;
     }
     writer.finish()?;
     use std::io::Write;
