@@ -12,7 +12,7 @@ use flexjoint::control::ControllerKind;
 use flexjoint::experiment::{Scenario, run};
 use flexjoint::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
 use flexjoint::log::scene::Scene;
-use flexjoint::robot::Description;
+use flexjoint::robot::{Description, Plane};
 
 fn setup() -> (Description, Scenario<2>) {
     (
@@ -29,6 +29,8 @@ fn record(description: &Description, scenario: &Scenario<2>, path: &Path) {
         metadata: Default::default(),
         effects: ("analytic".into(), vec![]),
         noise: false,
+        plane: Plane::Horizontal,
+        order: 0,
     };
     let mut recorder = RunLog::<2>::new(&log, &scene, info).unwrap();
     black_box(run(scenario, &mut recorder).unwrap());

@@ -399,7 +399,9 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     let adaptation = adaptation?;
     files.extend(adaptation.write(&setup)?);
     if !args.no_mcap {
-        files.push(setup.file("paper.mcap")?);
+        let mcap = setup.file("paper.mcap")?;
+        let layout = flexjoint::log::layout::path(&mcap);
+        files.extend([mcap, layout]);
     }
     print!("{}", study::paper::metrics_table(&rows).markdown());
     if let Some(path) = &args.golden {
@@ -555,8 +557,9 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             }
             if let Some(path) = &request.mcap {
                 println!(
-                    "recording: {} (open it in Foxglove with the layout models/foxglove-layout.json)",
-                    path.display()
+                    "recording: {} (open it in Foxglove with the layout {} beside it)",
+                    path.display(),
+                    flexjoint::log::layout::path(path).display()
                 );
             }
         }

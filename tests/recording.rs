@@ -2,7 +2,7 @@
 //! decoded values equal to what the run produced, metadata and attachments; and files
 //! left readable by SIGINT, SIGTERM and divergence.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -84,22 +84,34 @@ const SIGNALS_FIELDS: [&str; 19] = [
     "z",
 ];
 
+/// A recording read back, checked as Foxglove would open it (see [`Read::open`]).
 struct Read {
     bytes: Vec<u8>,
     summary: mcap::Summary,
+    /// The layout written beside it.
+    layout: serde_json::Value,
 }
 
 impl Read {
     /// Reads the recording at `path` and checks what every recording must satisfy to
-    /// replay in Foxglove: every chunk holds messages and their index, and the timeline
-    /// starts at the first sample (1 s).
+    /// replay in Foxglove: every chunk holds messages and their index, the timeline starts
+    /// at the first sample (1 s), and the layout beside it addresses what the file holds
+    /// ([`Read::check_layout`]).
     fn open(path: &Path) -> Read {
         let bytes = std::fs::read(path).unwrap();
         let summary = mcap::Summary::read(&bytes)
             .unwrap()
             .expect("the file has a summary section");
-        let read = Read { bytes, summary };
+        let layout_path = flexjoint::log::layout::path(path);
+        let layout = std::fs::read_to_string(&layout_path)
+            .unwrap_or_else(|e| panic!("no layout {}: {e}", layout_path.display()));
+        let read = Read {
+            bytes,
+            summary,
+            layout: serde_json::from_str(&layout).unwrap(),
+        };
         read.check_chunks();
+        read.check_layout();
         read
     }
 
@@ -184,6 +196,301 @@ impl Read {
             .unwrap_or_else(|| panic!("no metadata {name}"));
         mcap::read::metadata(&self.bytes, index).unwrap().metadata
     }
+
+    /// The runs (`<controller>/<stiffness set>`) whose stream on some engine diverged, from
+    /// the `summary <run>/<engine>` metadata records.
+    fn diverged_runs(&self) -> BTreeSet<String> {
+        self.summary
+            .metadata_indexes
+            .iter()
+            .filter_map(|i| i.name.strip_prefix("summary "))
+            .filter(|name| self.metadata(&format!("summary {name}"))["status"] == "\"diverged\"")
+            .map(|name| name.rsplit_once('/').unwrap().0.to_string())
+            .collect()
+    }
+
+    /// The message descriptor of the schema of `topic`.
+    fn descriptor(&self, topic: &str) -> prost_types::DescriptorProto {
+        let channel = self
+            .summary
+            .channels
+            .values()
+            .find(|c| c.topic == topic)
+            .unwrap();
+        let schema = channel.schema.as_ref().unwrap();
+        let set = prost_types::FileDescriptorSet::decode(&*schema.data).unwrap();
+        let name = schema.name.rsplit('.').next().unwrap();
+        set.file
+            .iter()
+            .flat_map(|f| &f.message_type)
+            .find(|m| m.name() == name)
+            .unwrap()
+            .clone()
+    }
+
+    /// The layout beside the file opens usefully on it:
+    /// - every message path of every plot resolves: its topic is in the file, its field in
+    ///   the topic's schema, and an index is within range in every message of the topic;
+    /// - every panel is placed (in the layout or in a tab);
+    /// - no plot shared by several runs shows a run that diverged, and each diverged run
+    ///   has a panel of its own;
+    /// - the 3D panel uses Foxglove's keys, follows one run's root frame, to which every
+    ///   frame of that run's tf topic resolves and no other run's does, shows that run's
+    ///   scene topic only, and its camera has gravity pointing down on screen.
+    fn check_layout(&self) {
+        let messages = self.messages();
+        let panels = self.layout["configById"].as_object().unwrap();
+        let diverged = self.diverged_runs();
+        let run_of = |topic: &str| -> String {
+            let parts: Vec<&str> = topic.trim_start_matches('/').split('/').collect();
+            format!("{}/{}", parts[0], parts[1])
+        };
+        let mut placed = self.layout["layout"].to_string();
+        let mut own_panel = BTreeSet::new();
+        for (id, config) in panels {
+            if id.starts_with("Tab!") {
+                placed += &config["tabs"].to_string();
+            }
+            if !id.starts_with("Plot!") {
+                continue;
+            }
+            let paths = config["paths"].as_array().unwrap();
+            assert!(!paths.is_empty(), "{id} plots nothing");
+            let mut runs = BTreeSet::new();
+            for p in paths {
+                assert_eq!(p["timestampMethod"], "receiveTime", "{id}");
+                let value = p["value"].as_str().unwrap();
+                let (topic, field) = value.split_once('.').unwrap();
+                runs.insert(run_of(topic));
+                let data: Vec<&[u8]> = messages
+                    .iter()
+                    .filter(|(t, _, _)| t == topic)
+                    .map(|(_, _, d)| d.as_slice())
+                    .collect();
+                assert!(
+                    !data.is_empty(),
+                    "{id} plots {value}: the file has no {topic}"
+                );
+                let (name, index) = match field.split_once('[') {
+                    Some((name, rest)) => (
+                        name,
+                        Some(rest.trim_end_matches(']').parse::<usize>().unwrap()),
+                    ),
+                    None => (field, None),
+                };
+                let descriptor = self.descriptor(topic);
+                let f = descriptor
+                    .field
+                    .iter()
+                    .find(|f| f.name() == name)
+                    .unwrap_or_else(|| panic!("{id} plots {value}: {topic} has no field {name}"));
+                let repeated = f.label() == prost_types::field_descriptor_proto::Label::Repeated;
+                assert_eq!(repeated, index.is_some(), "{id} plots {value}");
+                if let Some(i) = index {
+                    for d in &data {
+                        let n = packed_doubles(d, f.number() as u32);
+                        assert!(i < n, "{id} plots {value}, but a message holds {n} values");
+                    }
+                }
+            }
+            if runs.len() > 1 {
+                for run in &runs {
+                    assert!(
+                        !diverged.contains(run),
+                        "{id} shares the plot of the diverged {run}"
+                    );
+                }
+            } else {
+                own_panel.extend(runs);
+            }
+        }
+        for run in &diverged {
+            assert!(
+                own_panel.contains(run),
+                "the diverged {run} has no panel of its own"
+            );
+        }
+        for id in panels.keys() {
+            assert!(
+                placed.contains(&format!("\"{id}\"")),
+                "panel {id} is not placed"
+            );
+        }
+        self.check_view(panels, &messages);
+    }
+
+    fn check_view(
+        &self,
+        panels: &serde_json::Map<String, serde_json::Value>,
+        messages: &[(String, u64, Vec<u8>)],
+    ) {
+        let views: Vec<&serde_json::Value> = panels
+            .iter()
+            .filter(|(id, _)| id.starts_with("3D!"))
+            .map(|(_, c)| c)
+            .collect();
+        assert_eq!(views.len(), 1);
+        let view = views[0];
+        assert!(view.get("followTfFrame").is_none(), "not a Foxglove key");
+        let root = view["followTf"]
+            .as_str()
+            .expect("the 3D panel follows a frame");
+        assert_eq!(view["followMode"], "follow-pose");
+        for key in [
+            "distance",
+            "perspective",
+            "phi",
+            "thetaOffset",
+            "targetOffset",
+            "fovy",
+            "near",
+            "far",
+        ] {
+            assert!(!view["cameraState"][key].is_null(), "cameraState.{key}");
+        }
+        // The frames of every tf topic, by topic: child → (parent, rotation).
+        let mut frames: BTreeMap<String, BTreeMap<String, (String, [f64; 4])>> = BTreeMap::new();
+        for (topic, _, data) in messages.iter().filter(|(t, _, _)| t.ends_with("/tf")) {
+            let tf = foxglove::messages::FrameTransforms::decode(data.as_slice()).unwrap();
+            for f in tf.transforms {
+                let q = f.rotation.unwrap();
+                frames
+                    .entry(topic.clone())
+                    .or_default()
+                    .insert(f.child_frame_id, (f.parent_frame_id, [q.x, q.y, q.z, q.w]));
+            }
+        }
+        let all: BTreeMap<&String, &(String, [f64; 4])> = frames.values().flatten().collect();
+        let reaches_root = |frame: &str| {
+            let mut at = frame.to_string();
+            for _ in 0..64 {
+                if at == root {
+                    return true;
+                }
+                match all.get(&at) {
+                    Some((parent, _)) => at = parent.clone(),
+                    None => return false,
+                }
+            }
+            panic!("a cycle of frames at {frame}")
+        };
+        let shown: Vec<&String> = frames
+            .iter()
+            .filter(|(_, f)| f.keys().any(|c| reaches_root(c)))
+            .map(|(t, _)| t)
+            .collect();
+        assert_eq!(
+            shown.len(),
+            1,
+            "one run's frames connect to {root}: {shown:?}"
+        );
+        let shown = shown[0];
+        assert!(
+            frames[shown].keys().all(|c| reaches_root(c)),
+            "every frame of {shown} resolves to {root}"
+        );
+        let topics = view["topics"].as_object().unwrap();
+        let scene = shown.replace("/tf", "/scene");
+        for (topic, settings) in topics {
+            assert_eq!(
+                settings["visible"].as_bool(),
+                Some(*topic == scene || topic == shown),
+                "{topic} in the 3D panel"
+            );
+        }
+        assert_eq!(topics[&scene]["visible"], true);
+        for (_, _, data) in messages.iter().filter(|(t, _, _)| *t == scene) {
+            let update = foxglove::messages::SceneUpdate::decode(data.as_slice()).unwrap();
+            for e in update.entities {
+                assert!(
+                    reaches_root(&e.frame_id),
+                    "entity in {} is not drawn",
+                    e.frame_id
+                );
+            }
+        }
+        // Gravity points down on screen. Foxglove's orbit camera (CameraStateSettings):
+        // orientation Euler(phi, 0, −thetaOffset, "ZYX") = Rz(−θ) Rx(φ), looking along −z
+        // of the camera with y up.
+        let camera = &view["cameraState"];
+        let phi = camera["phi"].as_f64().unwrap().to_radians();
+        let theta = -camera["thetaOffset"].as_f64().unwrap().to_radians();
+        let r = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::z_axis(), theta)
+            * nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), phi);
+        let (right, up, forward) = (
+            r * nalgebra::Vector3::x(),
+            r * nalgebra::Vector3::y(),
+            r * -nalgebra::Vector3::z(),
+        );
+        // Recordings made through the library here (no `plane` entry) are horizontal.
+        let plane = self
+            .metadata("flexjoint")
+            .get("plane")
+            .map_or("horizontal".to_string(), String::clone);
+        let base = frames[shown]
+            .iter()
+            .find(|(_, (parent, _))| parent == root)
+            .map(|(_, (_, q))| {
+                nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    q[3], q[0], q[1], q[2],
+                ))
+            })
+            .unwrap();
+        let gravity = base
+            * match plane.as_str() {
+                "vertical" => -nalgebra::Vector3::y(),
+                _ => -nalgebra::Vector3::z(),
+            };
+        assert!(
+            gravity.dot(&right).abs() < 1e-9 && gravity.dot(&up) < -0.5,
+            "{plane}: gravity {gravity:?} on screen ({}, {})",
+            gravity.dot(&right),
+            gravity.dot(&up)
+        );
+        if plane == "vertical" {
+            let normal = base * nalgebra::Vector3::z();
+            assert!(
+                normal.dot(&forward).abs() > 0.9,
+                "the camera faces the plane of motion"
+            );
+        }
+    }
+}
+
+/// How many doubles field `number` holds in the protobuf message `data` (packed, wire
+/// type 2, or one by one, wire type 1: 8 bytes each).
+fn packed_doubles(mut data: &[u8], number: u32) -> usize {
+    fn varint(data: &mut &[u8]) -> u64 {
+        let mut v = 0;
+        for shift in (0..64).step_by(7) {
+            let b = data[0];
+            *data = &data[1..];
+            v |= u64::from(b & 0x7f) << shift;
+            if b < 0x80 {
+                break;
+            }
+        }
+        v
+    }
+    let mut count = 0;
+    while !data.is_empty() {
+        let key = varint(&mut data);
+        let len = match key & 7 {
+            0 => {
+                varint(&mut data);
+                0
+            }
+            1 => 8,
+            2 => varint(&mut data) as usize,
+            5 => 4,
+            w => panic!("wire type {w}"),
+        };
+        if key >> 3 == u64::from(number) {
+            count += len / 8;
+        }
+        data = &data[len..];
+    }
+    count
 }
 
 #[test]
@@ -207,6 +514,8 @@ fn a_recording_holds_every_sample_of_the_run_as_it_was_produced() {
         metadata: gains.describe(),
         effects: ("analytic".into(), vec!["none".into()]),
         noise: false,
+        plane: Plane::Horizontal,
+        order: 0,
     };
     let mut recording = RunLog::<2>::new(&log, &scene, info).unwrap();
     let mut keep = Keep::<2>::default();
@@ -355,6 +664,7 @@ fn a_recording_holds_every_sample_of_the_run_as_it_was_produced() {
             "passivity_lb/B/analytic/joint2_rotor"
         ]
     );
+    assert_eq!(tf.transforms[0].parent_frame_id, "passivity_lb/B/world");
     let stamp = tf.transforms[1].timestamp.unwrap();
     assert_eq!(
         stamp.sec() as u64 * 1_000_000_000 + stamp.nsec() as u64,
@@ -583,6 +893,94 @@ fn an_unwritable_recording_path_is_an_error_before_anything_runs() {
     );
 }
 
+/// The default `flexjoint run` records the analytic model only: its layout plots those
+/// streams (checked by `Read::open`), every law at both stiffness sets.
+#[test]
+fn the_default_runs_recording_opens_with_its_own_layout() {
+    let dir = scratch("recording-layout-default");
+    let path = dir.join("default.mcap");
+    let run = flexjoint(&["--duration", "0.05", "--mcap", path.to_str().unwrap()]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let layout_path = dir.join("default.layout.json");
+    assert!(
+        run.stdout.contains(&format!(
+            "open it in Foxglove with the layout {} beside it",
+            layout_path.display()
+        )),
+        "{}",
+        run.stdout
+    );
+    let read = Read::open(&path);
+    let tabs = read.layout["configById"]["Tab!sets"]["tabs"]
+        .as_array()
+        .unwrap();
+    let titles: Vec<&str> = tabs.iter().map(|t| t["title"].as_str().unwrap()).collect();
+    assert_eq!(titles, ["A: K = diag(1, 4)", "B: K = diag(400, 450)"]);
+    let torque = &read.layout["configById"]["Plot!torque0"]["paths"];
+    let plotted: Vec<&str> = torque
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["value"].as_str().unwrap())
+        .collect();
+    assert!(
+        plotted.contains(&"/passivity/A/analytic/signals.u[0]"),
+        "{plotted:?}"
+    );
+    assert!(
+        plotted.contains(&"/slotine_li/A/rigid/signals.u[0]"),
+        "{plotted:?}"
+    );
+}
+
+/// The run of the issue: two laws in lockstep on both engines. Before, metadata written
+/// while the other run's channels were open closed chunks without messages in about half
+/// of the tries.
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_lockstep_campaign_opens_with_its_engine_differences() {
+    let dir = scratch("recording-layout-both");
+    let path = dir.join("both.mcap");
+    let run = flexjoint(&[
+        "--engine",
+        "both",
+        "--controller",
+        "passivity,backstepping-robust",
+        "--stiffness",
+        "B",
+        "--duration",
+        "0.5",
+        "--mcap",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let read = Read::open(&path);
+    let panels = &read.layout["configById"];
+    let paths = |id: &str| -> Vec<String> {
+        panels[id]["paths"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["value"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(
+        paths("Plot!difference0"),
+        [
+            "/passivity/B/difference.state_max",
+            "/backstepping_robust/B/difference.state_max"
+        ]
+    );
+    assert_eq!(
+        paths("Plot!tracking0"),
+        [
+            "/passivity/B/mujoco/signals.q1_error[0]",
+            "/backstepping_robust/B/mujoco/signals.q1_error[0]"
+        ]
+    );
+    assert_eq!(panels["3D!arms"]["followTf"], "passivity/B/world");
+}
+
 /// Metadata of a run that starts while another run's channels are open (runs start
 /// together in parallel) must not close a chunk that holds no message.
 #[test]
@@ -593,16 +991,18 @@ fn runs_started_together_write_no_empty_chunk() {
     let (robot, gains) = arm2(&SET_B, Plane::Horizontal);
     let log = McapLog::create(&path, &d, &Provenance::default()).unwrap();
     let scene = Scene::new(&d);
-    let info = |name: &str| RunInfo {
+    let info = |name: &str, order| RunInfo {
         name: name.into(),
         metadata: gains.describe(),
         effects: ("analytic".into(), Vec::new()),
         noise: false,
+        plane: Plane::Horizontal,
+        order,
     };
     let laws = [ControllerKind::Passivity, ControllerKind::PassivityLb];
-    let mut logs: Vec<RunLog<2>> = ["passivity/B", "passivity_lb/B"]
+    let mut logs: Vec<RunLog<2>> = [("passivity/B", 0), ("passivity_lb/B", 1)]
         .into_iter()
-        .map(|name| RunLog::<2>::new(&log, &scene, info(name)).unwrap())
+        .map(|(name, order)| RunLog::<2>::new(&log, &scene, info(name, order)).unwrap())
         .collect();
     let outcomes: Vec<_> = laws
         .into_iter()
@@ -629,54 +1029,60 @@ fn runs_started_together_write_no_empty_chunk() {
     );
 }
 
-/// The Foxglove layout in models/ addresses topics of the default job's recording.
-#[cfg(feature = "mujoco")]
+/// A law that diverges (backstepping at B reaches ~1e6 N·m in 5 ms) is plotted on its own,
+/// not on the plots it would flatten.
 #[test]
-fn the_foxglove_layout_addresses_the_default_jobs_topics() {
-    let dir = scratch("recording-layout");
-    let path = dir.join("default.mcap");
+fn a_diverged_law_gets_its_own_panel() {
+    let dir = scratch("recording-layout-diverged");
+    let path = dir.join("diverged.mcap");
     let run = flexjoint(&[
-        "--engine",
-        "mujoco",
+        "--controller",
+        "passivity,backstepping,decoupling",
+        "--stiffness",
+        "B",
+        "--duration",
+        "0.3",
+        "--mcap",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let read = Read::open(&path);
+    assert!(read.diverged_runs().contains("backstepping/B"));
+    let panels = read.layout["configById"].as_object().unwrap();
+    let torque = panels["Plot!torque0"]["paths"].to_string();
+    assert!(
+        torque.contains("/passivity/B/analytic/signals.u[0]"),
+        "{torque}"
+    );
+    assert!(!torque.contains("/backstepping/"), "{torque}");
+    let own = panels["Plot!diverged1"].to_string();
+    assert!(
+        own.contains("/backstepping/B/analytic/signals.u[1]"),
+        "{own}"
+    );
+    assert!(own.contains("diverged: analytic at 0.00"), "{own}");
+    assert_eq!(panels["3D!arms"]["followTf"], "passivity/B/world");
+}
+
+/// In the vertical plane the arms are turned so that gravity points down on screen
+/// (checked by `Read::open` from the camera and the frames).
+#[test]
+fn in_the_vertical_plane_gravity_points_down_on_screen() {
+    let dir = scratch("recording-vertical");
+    let path = dir.join("vertical.mcap");
+    let run = flexjoint(&[
+        "--plane",
+        "vertical",
+        "--controller",
+        "passivity",
+        "--stiffness",
+        "A",
         "--duration",
         "0.05",
         "--mcap",
         path.to_str().unwrap(),
     ]);
     assert_eq!(run.code, 0, "{}", run.stderr);
-    let topics: Vec<String> = Read::open(&path).topics().into_keys().collect();
-    let layout: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(model_path("foxglove-layout.json")).unwrap())
-            .unwrap();
-    let panels = layout["configById"].as_object().unwrap();
-    let mut addressed = 0;
-    for (id, config) in panels {
-        if id.starts_with("Plot!") {
-            for p in config["paths"].as_array().unwrap() {
-                let value = p["value"].as_str().unwrap();
-                let topic = &value[..value.find('.').unwrap()];
-                assert!(
-                    topics.iter().any(|t| t == topic),
-                    "{id} plots {value}, but the recording has no {topic}"
-                );
-                addressed += 1;
-            }
-        } else {
-            for topic in config["topics"].as_object().unwrap().keys() {
-                assert!(
-                    topics.contains(topic),
-                    "{id} shows {topic}, which the recording lacks"
-                );
-                addressed += 1;
-            }
-        }
-    }
-    assert!(addressed >= 10, "{addressed} paths");
-    let mosaic = layout["layout"].to_string();
-    for id in panels.keys() {
-        assert!(
-            mosaic.contains(id.as_str()),
-            "panel {id} is not placed in the layout"
-        );
-    }
+    let read = Read::open(&path);
+    assert_eq!(read.metadata("flexjoint")["plane"], "vertical");
 }

@@ -104,6 +104,8 @@ pub enum CampaignError {
 struct RunSpec {
     controller: ControllerKind,
     stiffness: StiffnessSet,
+    /// Position in the request's order.
+    order: usize,
 }
 
 impl Request {
@@ -138,11 +140,12 @@ impl Request {
     fn specs(&self) -> Vec<RunSpec> {
         self.stiffness_sets
             .iter()
-            .flat_map(|s| {
-                self.controllers.iter().map(|&c| RunSpec {
-                    controller: c,
-                    stiffness: s.clone(),
-                })
+            .flat_map(|s| self.controllers.iter().map(move |&c| (c, s)))
+            .enumerate()
+            .map(|(order, (controller, s))| RunSpec {
+                controller,
+                stiffness: s.clone(),
+                order,
             })
             .collect()
     }
@@ -265,6 +268,8 @@ impl Request {
                 .effects
                 .iter()
                 .any(|e| matches!(e, Effect::Noise(s) if *s > 0.0)),
+            plane: self.plane,
+            order: spec.order,
         }
     }
 

@@ -25,6 +25,9 @@
 //! start; `run <run>` (law, equation, stiffness, gains) and `summary <run>/<engine>`,
 //! after the last message (see [`write_all`]). Attachments: the URDF, the TOML and the
 //! MJCF files of the robot.
+//!
+//! When the file is closed, the Foxglove layout of the runs it holds is written beside
+//! it ([`super::layout`]).
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -38,10 +41,11 @@ use foxglove::Encode;
 use foxglove::messages::{FrameTransforms, SceneUpdate, Timestamp};
 use sha2::{Digest, Sha256};
 
+use super::layout;
 use super::scene::{Arm, Scene};
 use crate::experiment::{Difference, RecordError, Recorder, Sample};
 use crate::report::Row;
-use crate::robot::Description;
+use crate::robot::{Description, Plane};
 
 /// Log time of simulation time 0, ns.
 pub const EPOCH: u64 = 1_000_000_000;
@@ -214,6 +218,8 @@ pub struct McapLog {
     sender: Mutex<Option<SyncSender<Command>>>,
     ids: Mutex<Ids>,
     thread: Mutex<Option<JoinHandle<Result<(), RecordError>>>>,
+    /// The runs that finished their part of the file, for its layout.
+    runs: Mutex<Vec<layout::Run>>,
 }
 
 /// What the file header records about the campaign.
@@ -317,6 +323,7 @@ impl McapLog {
             sender: Mutex::new(Some(sender)),
             ids: Mutex::new(Ids::default()),
             thread: Mutex::new(Some(thread)),
+            runs: Mutex::new(Vec::new()),
         })
     }
 
@@ -397,19 +404,23 @@ impl McapLog {
     }
 
     /// Waits for the writer, which writes the summary section and indexes and closes
-    /// the file; returns the first error it met.
+    /// the file, then writes the layout of the runs that finished beside it (also after
+    /// a failure, so that what was recorded replays); returns the first error met.
     pub fn finish(&self) -> Result<(), RecordError> {
         drop(self.sender.lock().unwrap_or_else(|p| p.into_inner()).take());
         let thread = self.thread.lock().unwrap_or_else(|p| p.into_inner()).take();
-        match thread {
-            None => Ok(()),
-            Some(thread) => thread.join().unwrap_or_else(|_| {
-                Err(RecordError::Format {
-                    path: self.path.clone(),
-                    message: "the writer thread panicked".into(),
-                })
-            }),
-        }
+        let Some(thread) = thread else {
+            return Ok(());
+        };
+        let closed = thread.join().unwrap_or_else(|_| {
+            Err(RecordError::Format {
+                path: self.path.clone(),
+                message: "the writer thread panicked".into(),
+            })
+        });
+        let runs = self.runs.lock().unwrap_or_else(|p| p.into_inner());
+        let written = layout::write(&self.path, &runs);
+        closed.and(written.map(|_| ()))
     }
 }
 
@@ -533,6 +544,10 @@ pub struct RunInfo {
     /// Whether measurement noise is in force on the engine the effects act on (then its
     /// `measured` topic differs from the state).
     pub noise: bool,
+    /// Plane of motion (how the 3D view turns the arms).
+    pub plane: Plane,
+    /// Position of the run in its command's order (the layout's order).
+    pub order: usize,
 }
 
 /// The recorder of one run into a shared [`McapLog`].
@@ -606,8 +621,6 @@ impl<'a, const N: usize> RunLog<'a, N> {
     fn engine(&mut self, engine: &'static str) -> Result<&mut EngineChannels, RecordError> {
         if !self.engines.contains_key(engine) {
             let topic = |leaf: &str| format!("/{}/{engine}/{leaf}", self.run.name);
-            // The MuJoCo arm is drawn at the base; the analytic one beside it.
-            let offset = if engine == "mujoco" { 0.0 } else { -0.8 };
             let channels = EngineChannels {
                 signals: self.log.channel::<SignalsMessage<N>>(&topic("signals"))?,
                 measured: if self.run.noise && engine == self.run.effects.0 {
@@ -615,12 +628,7 @@ impl<'a, const N: usize> RunLog<'a, N> {
                 } else {
                     None
                 },
-                arm: Arm {
-                    prefix: format!("{}/{engine}", self.run.name),
-                    label: format!("{engine} · {}", self.run.name),
-                    offset: nalgebra::Vector3::new(0.0, offset, 0.0),
-                    alpha: if engine == "mujoco" { 1.0 } else { 0.6 },
-                },
+                arm: Arm::new(&self.run.name, engine, self.run.plane),
                 next_view: 0.0,
                 next_scene: 0.0,
             };
@@ -629,9 +637,39 @@ impl<'a, const N: usize> RunLog<'a, N> {
         Ok(self.engines.get_mut(engine).expect("inserted"))
     }
 
-    /// Ends the run's part: a summary message and metadata record per engine row, and
-    /// the rest of the batch.
+    /// Ends the run's part: a summary message and metadata record per engine row, the
+    /// rest of the batch, and the run's entry in the file's layout.
     pub fn finish(mut self, rows: &[Row]) -> Result<(), RecordError> {
+        if let Some(first) = rows.first() {
+            let mut streams: Vec<layout::Stream> = self
+                .engines
+                .keys()
+                .map(|&engine| layout::Stream {
+                    engine,
+                    diverged: rows.iter().find(|r| r.engine == engine).and_then(|r| {
+                        r.diverged_at
+                            .map(|t| (t, r.diverged_signal.clone().unwrap_or_default()))
+                    }),
+                })
+                .collect();
+            streams.sort_by_key(|s| s.engine);
+            let entry = layout::Run {
+                name: self.run.name.clone(),
+                order: self.run.order,
+                law: format!("{} {}", first.equation, first.controller),
+                set: first.stiffness_set.clone(),
+                stiffness: first.stiffness.clone(),
+                plane: self.run.plane,
+                dof: N,
+                streams,
+                difference: self.difference.is_some(),
+            };
+            self.log
+                .runs
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(entry);
+        }
         let end = rows.iter().map(|r| r.metrics.end_time).fold(0.0, f64::max);
         for row in rows {
             let message = SummaryMessage {

@@ -2,10 +2,18 @@
 //! (foxglove.FrameTransforms) and the geometry attached to them (foxglove.SceneUpdate),
 //! drawn side by side.
 //!
-//! Frames of one arm, under `world`: `<prefix>/base`, then `<prefix>/<link>` per link
-//! (its joint angle q1,i) and `<prefix>/<joint>_rotor` per rotor, drawn at its joint on
-//! the previous link and turned by the motor angle q2,i, so that the joint deflection
-//! q2 − q1 shows as the offset between a rotor's stripe and its link.
+//! Frames of one arm of run `<run>`, under the run's own root `<run>/world`:
+//! `<prefix>/base`, then `<prefix>/<link>` per link (its joint angle q1,i) and
+//! `<prefix>/<joint>_rotor` per rotor, drawn at its joint on the previous link and turned
+//! by the motor angle q2,i, so that the joint deflection q2 − q1 shows as the offset
+//! between a rotor's stripe and its link.
+//!
+//! Each run has its own root because Foxglove's 3D panel reads the frames of every
+//! FrameTransforms topic in the file, whatever its topic settings, and draws those
+//! connected to its display frame: a panel that follows `<run>/world` shows that run's
+//! arms and no other's. The root's z axis is up (Foxglove's orbit camera keeps it up on
+//! screen), so in the vertical plane the base is turned to bring gravity (−y of the
+//! base) onto −z of the root.
 
 use foxglove::messages::{
     Color, CubePrimitive, CylinderPrimitive, FrameTransform, Pose, Quaternion, SceneEntity,
@@ -13,9 +21,9 @@ use foxglove::messages::{
 };
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion};
 
-use crate::robot::State;
 use crate::robot::chain::Link;
 use crate::robot::description::{Description, Shape, Visual};
+use crate::robot::{Plane, State};
 
 /// Where a rotor drum is drawn below its joint, along the joint axis, m.
 const ROTOR_DROP: f64 = 0.045;
@@ -23,17 +31,65 @@ const ROTOR_DROP: f64 = 0.045;
 const ROTOR_RADIUS: f64 = 0.025;
 const ROTOR_LENGTH: f64 = 0.03;
 
+/// How far the second engine's arm of a run is drawn from the first, along x of the
+/// run's root, m (arm2 reaches 0.7 m: the two swept discs do not touch).
+pub const SPACING: f64 = 1.6;
+
+/// The root frame of run `run`'s view.
+pub fn root(run: &str) -> String {
+    format!("{run}/world")
+}
+
+/// Where the base of `engine`'s arm sits in its run's root frame, m: MuJoCo's at the
+/// root, the analytic (or rigid) model's [`SPACING`] beside it.
+pub fn base_position(engine: &str) -> nalgebra::Vector3<f64> {
+    let x = if engine == "mujoco" { 0.0 } else { SPACING };
+    nalgebra::Vector3::new(x, 0.0, 0.0)
+}
+
+/// The orientation of an arm's base in its run's root frame: none in the horizontal
+/// plane (gravity is −z already); in the vertical plane a quarter turn about x, which
+/// takes the base's y axis (up, against gravity) onto the root's z axis.
+pub fn base_rotation(plane: Plane) -> UnitQuaternion<f64> {
+    match plane {
+        Plane::Horizontal => UnitQuaternion::identity(),
+        Plane::Vertical => UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::x_axis(),
+            std::f64::consts::FRAC_PI_2,
+        ),
+    }
+}
+
 /// One engine's arm in the 3D view.
 #[derive(Clone, Debug)]
 pub struct Arm {
     /// Frame prefix, e.g. `passivity/B/mujoco`.
     pub prefix: String,
+    /// The run's root frame, e.g. `passivity/B/world`.
+    pub root: String,
     /// Label drawn above the base.
     pub label: String,
-    /// Where its base sits in the world, m.
-    pub offset: nalgebra::Vector3<f64>,
+    /// Pose of its base in the root frame.
+    pub mount: Isometry3<f64>,
+    /// Unit vector against gravity in the base frame (where the label is drawn).
+    pub up: nalgebra::Vector3<f64>,
     /// Opacity of its geometry.
     pub alpha: f64,
+}
+
+impl Arm {
+    /// The arm of `engine` in run `run` (`<controller>/<stiffness set>`) moving in `plane`:
+    /// MuJoCo's opaque, the analytic model's translucent.
+    pub fn new(run: &str, engine: &str, plane: Plane) -> Arm {
+        Arm {
+            prefix: format!("{run}/{engine}"),
+            root: root(run),
+            label: format!("{engine} · {run}"),
+            mount: Isometry3::from_parts(base_position(engine).into(), base_rotation(plane)),
+            up: -plane.gravity().normalize(),
+            alpha: if engine == "mujoco" { 1.0 } else { 0.6 },
+        }
+    }
 }
 
 /// The links and visuals of the robot, shared by every arm drawn.
@@ -76,9 +132,9 @@ impl Scene {
             rotation: Some(quaternion(&pose.rotation)),
         };
         let mut out = vec![frame(
-            "world".into(),
+            arm.root.clone(),
             format!("{}/base", arm.prefix),
-            Isometry3::from_parts(arm.offset.into(), UnitQuaternion::identity()),
+            arm.mount,
         )];
         for (i, link) in self.links.iter().enumerate() {
             out.push(frame(
@@ -116,11 +172,7 @@ impl Scene {
         let mut base = entity(format!("{}/base", arm.prefix), &self.base_visuals);
         base.texts.push(TextPrimitive {
             pose: Some(Pose {
-                position: Some(Vector3 {
-                    x: 0.0,
-                    y: 0.0,
-                    z: 0.15,
-                }),
+                position: Some(vector(&(arm.up * 0.15))),
                 orientation: Some(quaternion(&UnitQuaternion::identity())),
             }),
             billboard: true,
