@@ -1,0 +1,192 @@
+//! Cost against the number of joints: for the generated spatial chains of 1 to 7 joints
+//! (tests/util/chain.rs, set "stiff", horizontal plane), the per-step cost of the plant
+//! derivative, of (28) and (24), of one sampled closed-loop step of (28) (law + one RK4
+//! step of 1 ms), and of a bare mj_step of the chain's Spong MJCF (2n dofs, n tendons),
+//! all timed interleaved in one run, with the exponent of cost against n fitted over
+//! n = 2 … 7. The table printed is the README's.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::SVector;
+
+#[path = "../tests/util/chain.rs"]
+mod chain;
+
+use flexjoint::control::{ControllerKind, Gains};
+use flexjoint::engine::mujoco::{MujocoEngine, Setup};
+use flexjoint::engine::{Engine, Rk4Engine};
+use flexjoint::experiment::Scenario;
+use flexjoint::reference::Reference;
+use flexjoint::robot::mjcf::{self, Variant};
+use flexjoint::robot::{Description, FlexibleJointRobot, Plane, Plant};
+
+/// One chain, ready to time.
+struct Subject<const N: usize> {
+    description: Description,
+    mjcf: std::path::PathBuf,
+    robot: FlexibleJointRobot<N>,
+    gains: Gains<N>,
+    reference: Reference<N>,
+}
+
+impl<const N: usize> Subject<N> {
+    fn new() -> Subject<N> {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("bench-chain{N}"));
+        let description = Description::load(&chain::write_chain(&dir, N)).unwrap();
+        let mjcf = dir.join(format!("chain{N}.xml"));
+        std::fs::write(&mjcf, mjcf::generate(&description, Variant::Spong)).unwrap();
+        let robot = description
+            .robot::<N>(Plane::Horizontal, &description.stiffness_sets[1].stiffness)
+            .unwrap();
+        let gains = Gains::new(&robot, &description.gains).unwrap();
+        let reference = Reference::Sinusoid {
+            amplitude: SVector::repeat(0.3),
+            frequency: SVector::from_fn(|i, _| 1.0 + 0.2 * i as f64),
+        };
+        Subject {
+            description,
+            mjcf,
+            robot,
+            gains,
+            reference,
+        }
+    }
+
+    fn mujoco(&self) -> MujocoEngine<N> {
+        let joints = self.description.joint_names();
+        let setup = Setup {
+            path: &self.mjcf,
+            joints: &joints,
+            plane: Plane::Horizontal,
+            stiffness: &self.description.stiffness_sets[1].stiffness,
+            dt: 1e-3,
+            effects: &[],
+        };
+        MujocoEngine::new(&setup, &self.start()).unwrap()
+    }
+
+    fn start(&self) -> flexjoint::robot::State<N> {
+        Scenario::paper_start(&self.robot, &self.reference)
+    }
+
+    /// Seconds per call of each piece, timed over `steps` calls, in the order of
+    /// [`PIECES`].
+    fn time(&self, steps: usize) -> [f64; 5] {
+        let x = self.start();
+        let u = SVector::<f64, N>::repeat(0.01);
+        let each = |f: &mut dyn FnMut(usize)| {
+            let start = Instant::now();
+            for k in 0..steps {
+                f(k);
+            }
+            start.elapsed().as_secs_f64() / steps as f64
+        };
+        let law = |kind: ControllerKind| kind.build(&self.robot, &self.gains);
+        let (passivity, decoupling) = (law(ControllerKind::Passivity), law(ControllerKind::Decoupling));
+        let jet = self.reference.jet(0.3);
+        let plant = each(&mut |_| {
+            black_box(self.robot.derivative(black_box(&x), &u));
+        });
+        let p = each(&mut |_| {
+            black_box(passivity.control(&jet, black_box(&x), &[], &mut []));
+        });
+        let d = each(&mut |_| {
+            black_box(decoupling.control(&jet, black_box(&x), &[], &mut []));
+        });
+        let mut engine = Rk4Engine::new("analytic", self.robot.clone(), x, 1e-3);
+        let step = each(&mut |k| {
+            let out = passivity.control(&self.reference.jet(k as f64 * 1e-3), &engine.state(), &[], &mut []);
+            engine.step(&out.u).unwrap();
+        });
+        let mut mujoco = self.mujoco();
+        let mj = each(&mut |_| {
+            mujoco.step(black_box(&u)).unwrap();
+        });
+        [plant, p, d, step, mj]
+    }
+}
+
+const PIECES: [&str; 5] = [
+    "plant derivative",
+    "(28) law",
+    "(24) law",
+    "(28) closed-loop step",
+    "bare mj_step",
+];
+
+/// Median over `rounds` interleaved rounds of every chain's timings, µs.
+fn table(rounds: usize, steps: usize) -> Vec<[f64; 5]> {
+    macro_rules! subjects {
+        ($($n:literal),*) => { vec![$(Box::new(move |s: usize| Subject::<$n>::new().time(s)) as Box<dyn Fn(usize) -> [f64; 5]>),*] };
+    }
+    let chains = subjects!(1, 2, 3, 4, 5, 6, 7);
+    let mut samples = vec![Vec::new(); chains.len()];
+    for _ in 0..rounds {
+        for (n, time) in chains.iter().enumerate() {
+            samples[n].push(time(steps));
+        }
+    }
+    samples
+        .into_iter()
+        .map(|mut s| {
+            std::array::from_fn(|k| {
+                s.sort_by(|a, b| a[k].total_cmp(&b[k]));
+                s[s.len() / 2][k] * 1e6
+            })
+        })
+        .collect()
+}
+
+/// The least-squares slope of log(cost) against log(n) over n = 2 … 7.
+fn exponent(costs: &[f64]) -> f64 {
+    let points: Vec<(f64, f64)> = costs
+        .iter()
+        .enumerate()
+        .skip(1)
+        .map(|(i, c)| (((i + 1) as f64).ln(), c.ln()))
+        .collect();
+    let m = points.len() as f64;
+    let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+    let (mx, my) = (sx / m, sy / m);
+    let (num, den) = points
+        .iter()
+        .fold((0.0, 0.0), |(a, b), p| (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx).powi(2)));
+    num / den
+}
+
+fn chains(c: &mut Criterion) {
+    let rows = table(7, 2000);
+    println!("| n | {} | (28) step / mj_step |", PIECES.join(" | "));
+    println!("|---|{}---|", "---|".repeat(PIECES.len()));
+    for (i, r) in rows.iter().enumerate() {
+        let cells: Vec<String> = r.iter().map(|v| format!("{v:.3}")).collect();
+        println!("| {} | {} | {:.2} |", i + 1, cells.join(" | "), r[3] / r[4]);
+    }
+    let exponents: Vec<String> = (0..PIECES.len())
+        .map(|k| format!("{:.2}", exponent(&rows.iter().map(|r| r[k]).collect::<Vec<_>>())))
+        .collect();
+    println!("| exponent (n = 2 … 7) | {} | |", exponents.join(" | "));
+
+    let seven = Subject::<7>::new();
+    let mut group = c.benchmark_group("chain7");
+    let x = seven.start();
+    let law = ControllerKind::Passivity.build(&seven.robot, &seven.gains);
+    let jet = seven.reference.jet(0.3);
+    group.bench_function("plant_derivative", |b| {
+        b.iter(|| black_box(seven.robot.derivative(black_box(&x), &SVector::repeat(0.01))))
+    });
+    group.bench_function("passivity", |b| {
+        b.iter(|| black_box(law.control(&jet, black_box(&x), &[], &mut [])))
+    });
+    let mut mujoco = seven.mujoco();
+    group.bench_function("bare_mj_step", |b| {
+        b.iter(|| mujoco.step(black_box(&SVector::repeat(0.01))).unwrap())
+    });
+    group.finish();
+}
+
+criterion_group!(benches, chains);
+criterion_main!(benches);
