@@ -85,7 +85,10 @@ impl<const N: usize> Subject<N> {
             start.elapsed().as_secs_f64() / steps as f64
         };
         let law = |kind: ControllerKind| kind.build(&self.robot, &self.gains);
-        let (passivity, decoupling) = (law(ControllerKind::Passivity), law(ControllerKind::Decoupling));
+        let (passivity, decoupling) = (
+            law(ControllerKind::Passivity),
+            law(ControllerKind::Decoupling),
+        );
         let jet = self.reference.jet(0.3);
         let plant = each(&mut |_| {
             black_box(self.robot.derivative(black_box(&x), &u));
@@ -98,7 +101,12 @@ impl<const N: usize> Subject<N> {
         });
         let mut engine = Rk4Engine::new("analytic", self.robot.clone(), x, 1e-3);
         let step = each(&mut |k| {
-            let out = passivity.control(&self.reference.jet(k as f64 * 1e-3), &engine.state(), &[], &mut []);
+            let out = passivity.control(
+                &self.reference.jet(k as f64 * 1e-3),
+                &engine.state(),
+                &[],
+                &mut [],
+            );
             engine.step(&out.u).unwrap();
         });
         let mut mujoco = self.mujoco();
@@ -149,11 +157,13 @@ fn exponent(costs: &[f64]) -> f64 {
         .map(|(i, c)| (((i + 1) as f64).ln(), c.ln()))
         .collect();
     let m = points.len() as f64;
-    let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
-    let (mx, my) = (sx / m, sy / m);
-    let (num, den) = points
+    let (sx, sy) = points
         .iter()
-        .fold((0.0, 0.0), |(a, b), p| (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx).powi(2)));
+        .fold((0.0, 0.0), |(a, b), p| (a + p.0, b + p.1));
+    let (mx, my) = (sx / m, sy / m);
+    let (num, den) = points.iter().fold((0.0, 0.0), |(a, b), p| {
+        (a + (p.0 - mx) * (p.1 - my), b + (p.0 - mx).powi(2))
+    });
     num / den
 }
 
@@ -166,7 +176,12 @@ fn chains(c: &mut Criterion) {
         println!("| {} | {} | {:.2} |", i + 1, cells.join(" | "), r[3] / r[4]);
     }
     let exponents: Vec<String> = (0..PIECES.len())
-        .map(|k| format!("{:.2}", exponent(&rows.iter().map(|r| r[k]).collect::<Vec<_>>())))
+        .map(|k| {
+            format!(
+                "{:.2}",
+                exponent(&rows.iter().map(|r| r[k]).collect::<Vec<_>>())
+            )
+        })
         .collect();
     println!("| exponent (n = 2 … 7) | {} | |", exponents.join(" | "));
 
@@ -176,7 +191,13 @@ fn chains(c: &mut Criterion) {
     let law = ControllerKind::Passivity.build(&seven.robot, &seven.gains);
     let jet = seven.reference.jet(0.3);
     group.bench_function("plant_derivative", |b| {
-        b.iter(|| black_box(seven.robot.derivative(black_box(&x), &SVector::repeat(0.01))))
+        b.iter(|| {
+            black_box(
+                seven
+                    .robot
+                    .derivative(black_box(&x), &SVector::repeat(0.01)),
+            )
+        })
     });
     group.bench_function("passivity", |b| {
         b.iter(|| black_box(law.control(&jet, black_box(&x), &[], &mut [])))
