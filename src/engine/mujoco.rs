@@ -125,11 +125,26 @@ pub struct MujocoEngine<const N: usize> {
 }
 
 impl<const N: usize> MujocoEngine<N> {
-    /// Loads and sets up the model, and puts it in the state `start`.
+    /// Loads and sets up the model of the file `setup.path`, and puts it in the state
+    /// `start`.
     pub fn new(setup: &Setup, start: &State<N>) -> Result<MujocoEngine<N>, MujocoError> {
+        let xml = std::fs::read_to_string(setup.path).map_err(|e| MujocoError::Load {
+            path: setup.path.into(),
+            message: e.to_string(),
+        })?;
+        MujocoEngine::from_xml(setup, &xml, start)
+    }
+
+    /// Sets up the model of the MJCF text `xml` (known as `setup.path` in messages), and
+    /// puts it in the state `start`.
+    pub fn from_xml(
+        setup: &Setup,
+        xml: &str,
+        start: &State<N>,
+    ) -> Result<MujocoEngine<N>, MujocoError> {
         check_runtime()?;
         let path = setup.path;
-        let mut model = MjModel::from_xml(path).map_err(|e| MujocoError::Load {
+        let mut model = MjModel::from_xml_string(xml).map_err(|e| MujocoError::Load {
             path: path.into(),
             message: match e {
                 MjModelError::LoadFailed(message) => {
@@ -190,10 +205,12 @@ impl<const N: usize> MujocoEngine<N> {
                 .ok_or_else(|| missing("actuator", &names.motor, joint))?;
             actuators[i] = actuator.id;
             gear[i] = 1.0 / actuator.view(&model).gear[0];
-            let spring = model.tendon(&names.spring).expect("found above");
+            let spring = model
+                .tendon(&names.spring)
+                .ok_or_else(|| missing("tendon", &names.spring, joint))?;
             spring.view_mut(&mut model).stiffness[0] = setup.stiffness[i];
         }
-        apply_effects(&mut model, setup);
+        apply_effects(&mut model, setup, &links, &rotors, &gear);
         let opt = model.opt_mut();
         opt.timestep = setup.dt;
         opt.integrator = MjtIntegrator::mjINT_RK4 as i32;
@@ -299,39 +316,45 @@ impl<const N: usize> MujocoEngine<N> {
     }
 }
 
-/// Applies the model effects to the compiled model, on the link side of each joint.
-fn apply_effects(model: &mut MjModel, setup: &Setup) {
+/// Applies the model effects to the compiled model, on the link side of each joint. The
+/// hinges were found by name in [`MujocoEngine::from_xml`]; their bodies are taken from
+/// them, so a hand-edited MJCF with other body names (or none) works the same.
+fn apply_effects<const N: usize>(
+    model: &mut MjModel,
+    setup: &Setup,
+    links: &[Hinge; N],
+    rotors: &[Hinge; N],
+    gear: &SVector<f64, N>,
+) {
     for effect in setup.effects {
-        for (i, joint) in setup.joints.iter().enumerate() {
-            let names = Names::of(joint);
-            let r = gear_of(model, &names.motor);
-            let link = model.joint(&names.link).expect("checked");
-            let rotor = model.joint(&names.rotor).expect("checked");
+        for i in 0..N {
+            let r = gear[i];
+            let (link, rotor) = (links[i], rotors[i]);
             match *effect {
                 // On the rotor hinge (angle r q2) a coefficient c acts as c r² on q2.
                 Effect::Damping(b) => {
-                    link.view_mut(model).damping[0] = b;
-                    rotor.view_mut(model).damping[0] = b / (r * r);
+                    model.dof_damping_mut()[link.dof] = b;
+                    model.dof_damping_mut()[rotor.dof] = b / (r * r);
                 }
                 Effect::Friction(f) => {
-                    link.view_mut(model).frictionloss[0] = f;
-                    rotor.view_mut(model).frictionloss[0] = f / r;
+                    model.dof_frictionloss_mut()[link.dof] = f;
+                    model.dof_frictionloss_mut()[rotor.dof] = f / r;
                 }
                 Effect::Stiffness(factor) => {
-                    let tendon = model.tendon(&names.spring).expect("checked");
-                    tendon.view_mut(model).stiffness[0] *= factor;
+                    let names = Names::of(setup.joints[i]);
+                    if let Some(tendon) = model.tendon(&names.spring) {
+                        tendon.view_mut(model).stiffness[0] *= factor;
+                    }
                 }
                 Effect::RotorInertia(factor) => {
-                    let body = model
-                        .body(&names.rotor)
-                        .expect("the rotor body is named after its hinge");
-                    body.view_mut(model)
-                        .inertia
+                    let body = model.dof_bodyid()[rotor.dof] as usize;
+                    model.body_inertia_mut()[body]
                         .iter_mut()
                         .for_each(|v| *v *= factor);
                 }
-                Effect::Payload(mass) if i + 1 == setup.joints.len() => {
-                    add_payload(model, link_body(model, &names.link), mass)
+                Effect::Payload(mass) if i + 1 == N => {
+                    let body = model.dof_bodyid()[link.dof] as usize;
+                    add_payload(model, body, mass)
                 }
                 _ => {}
             }
@@ -339,41 +362,19 @@ fn apply_effects(model: &mut MjModel, setup: &Setup) {
     }
 }
 
-fn gear_of(model: &MjModel, motor: &str) -> f64 {
-    1.0 / model.actuator(motor).expect("checked").view(model).gear[0]
-}
-
-/// The body a hinge moves.
-fn link_body(model: &MjModel, joint: &str) -> usize {
-    model.joint(joint).expect("checked").view(model).bodyid[0] as usize
-}
-
 /// A point mass at twice the body's centre-of-mass offset, merged into its inertia.
 fn add_payload(model: &mut MjModel, body: usize, mass: f64) {
     if mass == 0.0 {
         return;
     }
-    let name = model
-        .id_to_name(mujoco_rs::prelude::MjtObjBase::mjOBJ_BODY, body)
-        .expect("bodies of hinges are named")
-        .to_string();
-    let info = model.body(&name).expect("named");
-    let mut view = info.view_mut(model);
-    let m0 = view.mass[0];
-    let c0 = Vector3::new(view.ipos[0], view.ipos[1], view.ipos[2]);
-    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-        view.iquat[0],
-        view.iquat[1],
-        view.iquat[2],
-        view.iquat[3],
-    ));
+    let m0 = model.body_mass()[body];
+    let [x, y, z] = model.body_ipos()[body];
+    let c0 = Vector3::new(x, y, z);
+    let [w, i, j, k] = model.body_iquat()[body];
+    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, i, j, k));
     let r = q.to_rotation_matrix();
-    let i0 =
-        r * Matrix3::from_diagonal(&Vector3::new(
-            view.inertia[0],
-            view.inertia[1],
-            view.inertia[2],
-        )) * r.transpose();
+    let [a, b, c] = model.body_inertia()[body];
+    let i0 = r * Matrix3::from_diagonal(&Vector3::new(a, b, c)) * r.transpose();
     let at = c0 * 2.0;
     let total = m0 + mass;
     let com = (c0 * m0 + at * mass) / total;
@@ -388,10 +389,11 @@ fn add_payload(model: &mut MjModel, body: usize, mass: f64) {
         axes.column_mut(2).neg_mut();
     }
     let iq = UnitQuaternion::from_matrix(&axes);
-    view.mass[0] = total;
-    view.ipos.copy_from_slice(com.as_slice());
-    view.inertia.copy_from_slice(eigen.eigenvalues.as_slice());
-    view.iquat.copy_from_slice(&[iq.w, iq.i, iq.j, iq.k]);
+    model.body_mass_mut()[body] = total;
+    model.body_ipos_mut()[body] = [com.x, com.y, com.z];
+    let e = eigen.eigenvalues;
+    model.body_inertia_mut()[body] = [e[0], e[1], e[2]];
+    model.body_iquat_mut()[body] = [iq.w, iq.i, iq.j, iq.k];
 }
 
 impl<const N: usize> Engine<N> for MujocoEngine<N> {

@@ -140,6 +140,47 @@ pub enum ModelError {
         /// The sets that exist.
         known: String,
     },
+    /// A number of the URDF that is NaN or infinite.
+    #[error("{path}: {owner}: {field} must be finite, got {values}")]
+    NotFinite {
+        /// The URDF.
+        path: PathBuf,
+        /// The joint or link ("joint 'j1'", "link 'l1'").
+        owner: String,
+        /// The field ("axis", "origin xyz", "inertia", …).
+        field: &'static str,
+        /// Its values, as written.
+        values: String,
+    },
+    /// The URDF's joints do not form a tree: a link has two parents, or a chain of
+    /// parents leads back to where it started.
+    #[error("{path}: the joints form a cycle through {links}: a URDF is a tree")]
+    Cycle {
+        /// The URDF.
+        path: PathBuf,
+        /// The links of the cycle.
+        links: String,
+    },
+    /// A name given twice where names must be unique.
+    #[error("{path}: {what} '{name}' is defined twice")]
+    Duplicate {
+        /// The file.
+        path: PathBuf,
+        /// What is named ("stiffness set", "[[joints]] entry for joint").
+        what: &'static str,
+        /// The name.
+        name: String,
+    },
+    /// A robot name that cannot be a file name: outputs are named after it.
+    #[error(
+        "{path}: robot name '{name}' must be a plain file name (letters, digits, '-', '_', '.'): outputs are named after it"
+    )]
+    Name {
+        /// The file whose name it is.
+        path: PathBuf,
+        /// The name.
+        name: String,
+    },
     /// More joints than the harness is compiled for.
     #[error("{path}: {dof} joints; flexjoint supports chains of 1 to {max} joints")]
     TooManyJoints {
@@ -311,7 +352,15 @@ pub struct Description {
     pub stiffness_sets: Vec<StiffnessSet>,
     /// Gains given in the model file.
     pub gains: GainFile,
+    /// Whether this is the built-in arm ([`Description::builtin`]): its files are texts in
+    /// the binary, so the paths above name no file on disk.
+    pub embedded: bool,
 }
+
+/// The default arm's model file, built into the binary (models/arm2.toml).
+pub const BUILTIN_MODEL: &str = include_str!("../../models/arm2.toml");
+/// The default arm's URDF, built into the binary (models/arm2.urdf).
+pub const BUILTIN_URDF: &str = include_str!("../../models/arm2.urdf");
 
 /// The largest chain the harness is compiled for (see `experiment::dispatch`).
 pub const MAX_DOF: usize = 6;
@@ -320,17 +369,72 @@ impl Description {
     /// Loads a model TOML and the URDF it names (relative to the TOML's folder).
     pub fn load(model_path: &Path) -> Result<Description, ModelError> {
         let model_text = read(model_path)?;
+        Description::parse(model_path, model_text, read)
+    }
+
+    /// The default arm (arm.md's planar 2-DOF arm), from the copies of models/arm2.toml
+    /// and models/arm2.urdf built into the binary: flexjoint runs the same arm wherever it
+    /// is started.
+    pub fn builtin() -> Result<Description, ModelError> {
+        let mut d = Description::parse(Path::new("arm2.toml"), BUILTIN_MODEL.into(), |_| {
+            Ok(BUILTIN_URDF.into())
+        })?;
+        d.embedded = true;
+        Ok(d)
+    }
+
+    /// Parses a model TOML's text and the URDF it names, read by `read_urdf`.
+    fn parse(
+        model_path: &Path,
+        model_text: String,
+        read_urdf: impl FnOnce(&Path) -> Result<String, ModelError>,
+    ) -> Result<Description, ModelError> {
         let file: ModelFile =
             toml::from_str(&model_text).map_err(|e| toml_error(model_path, &model_text, &e))?;
         let urdf_path = model_path
             .parent()
             .unwrap_or(Path::new("."))
             .join(&file.urdf);
-        let urdf_text = read(&urdf_path)?;
+        let urdf_text = read_urdf(&urdf_path)?;
         let urdf = urdf_rs::read_from_string(&urdf_text).map_err(|e| ModelError::Urdf {
             path: urdf_path.clone(),
             message: one_line(&e.to_string()),
         })?;
+        check_finite(&urdf, &urdf_path)?;
+        check_tree(&urdf, &urdf_path)?;
+        let name = match &file.name {
+            Some(name) => (name.clone(), model_path),
+            None => (urdf.name.clone(), urdf_path.as_path()),
+        };
+        if !is_plain_name(&name.0) {
+            return Err(ModelError::Name {
+                path: name.1.into(),
+                name: name.0,
+            });
+        }
+        let name = name.0;
+        for (what, names) in [
+            (
+                "[[joints]] entry for joint",
+                file.joints.iter().map(|j| &j.name).collect::<Vec<_>>(),
+            ),
+            (
+                "stiffness set",
+                file.stiffness_sets.iter().map(|s| &s.name).collect(),
+            ),
+        ] {
+            if let Some(twice) = names
+                .iter()
+                .enumerate()
+                .find_map(|(i, n)| names[..i].contains(n).then_some(*n))
+            {
+                return Err(ModelError::Duplicate {
+                    path: model_path.into(),
+                    what,
+                    name: twice.clone(),
+                });
+            }
+        }
         let tree = walk_chain(&urdf, &urdf_path)?;
         if tree.links.len() > MAX_DOF {
             return Err(ModelError::TooManyJoints {
@@ -384,7 +488,7 @@ impl Description {
             )?;
         }
         Ok(Description {
-            name: file.name.unwrap_or_else(|| urdf.name.clone()),
+            name,
             model_path: model_path.into(),
             urdf_path,
             model_text,
@@ -398,6 +502,7 @@ impl Description {
             gear_ratio,
             stiffness_sets: file.stiffness_sets,
             gains: file.gains,
+            embedded: false,
         })
     }
 
@@ -506,6 +611,118 @@ fn toml_error(path: &Path, text: &str, error: &toml::de::Error) -> ModelError {
         column,
         message: one_line(error.message()),
     }
+}
+
+/// Whether a robot name can name files inside a folder: not empty, not starting with
+/// a dot, only letters, digits, '-', '_' and '.'.
+fn is_plain_name(name: &str) -> bool {
+    !name.is_empty()
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+}
+
+/// Every number of the URDF that the harness reads (poses, axes, inertials, visuals)
+/// must be finite: the parser takes "NaN" and "inf" as numbers.
+fn check_finite(urdf: &urdf_rs::Robot, path: &Path) -> Result<(), ModelError> {
+    let check = |owner: &dyn Fn() -> String, field: &'static str, values: &[f64]| {
+        if values.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(ModelError::NotFinite {
+                path: path.into(),
+                owner: owner(),
+                field,
+                values: values
+                    .iter()
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            })
+        }
+    };
+    for j in &urdf.joints {
+        let owner = || format!("joint '{}'", j.name);
+        check(&owner, "origin xyz", &j.origin.xyz.0)?;
+        check(&owner, "origin rpy", &j.origin.rpy.0)?;
+        check(&owner, "axis", &j.axis.xyz.0)?;
+    }
+    for l in &urdf.links {
+        let owner = || format!("link '{}'", l.name);
+        let i = &l.inertial;
+        check(&owner, "inertial origin xyz", &i.origin.xyz.0)?;
+        check(&owner, "inertial origin rpy", &i.origin.rpy.0)?;
+        check(&owner, "mass", &[i.mass.value])?;
+        let t = &i.inertia;
+        check(
+            &owner,
+            "inertia",
+            &[t.ixx, t.ixy, t.ixz, t.iyy, t.iyz, t.izz],
+        )?;
+        for v in &l.visual {
+            check(&owner, "visual origin xyz", &v.origin.xyz.0)?;
+            check(&owner, "visual origin rpy", &v.origin.rpy.0)?;
+            let size: Vec<f64> = match &v.geometry {
+                urdf_rs::Geometry::Box { size } => size.0.to_vec(),
+                urdf_rs::Geometry::Cylinder { radius, length }
+                | urdf_rs::Geometry::Capsule { radius, length } => vec![*radius, *length],
+                urdf_rs::Geometry::Sphere { radius } => vec![*radius],
+                urdf_rs::Geometry::Mesh { .. } => Vec::new(),
+            };
+            check(&owner, "visual size", &size)?;
+            if let Some(c) = v.material.as_ref().and_then(|m| m.color.as_ref()) {
+                check(&owner, "visual rgba", &c.rgba.0)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The joints must form a tree: no link with two parent joints, no chain of parents
+/// that comes back to where it started.
+fn check_tree(urdf: &urdf_rs::Robot, path: &Path) -> Result<(), ModelError> {
+    fn parent_of<'a>(urdf: &'a urdf_rs::Robot, link: &'a str) -> impl Iterator<Item = &'a str> {
+        urdf.joints
+            .iter()
+            .filter(move |j| j.child.link == link)
+            .map(|j| j.parent.link.as_str())
+    }
+    for link in &urdf.links {
+        let parents: Vec<&str> = parent_of(urdf, &link.name).collect();
+        if parents.len() > 1 {
+            return Err(ModelError::Cycle {
+                path: path.into(),
+                links: format!(
+                    "'{}' (a child of {})",
+                    link.name,
+                    parents
+                        .iter()
+                        .map(|p| format!("'{p}'"))
+                        .collect::<Vec<_>>()
+                        .join(" and ")
+                ),
+            });
+        }
+        // Follow the parents up: a tree reaches a root within as many steps as it has links.
+        let mut chain = vec![link.name.as_str()];
+        let mut current = link.name.as_str();
+        while let Some(parent) = parent_of(urdf, current).next() {
+            if let Some(start) = chain.iter().position(|l| *l == parent) {
+                return Err(ModelError::Cycle {
+                    path: path.into(),
+                    links: chain[start..]
+                        .iter()
+                        .map(|l| format!("'{l}'"))
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                });
+            }
+            chain.push(parent);
+            current = parent;
+        }
+    }
+    Ok(())
 }
 
 /// Joins a multi-line message into one line.

@@ -2,6 +2,11 @@
 //! source of truth; `flexjoint model mjcf` writes `models/<name>.xml` and
 //! `models/<name>-complete.xml`, and a test fails when the checked-in files are stale).
 //!
+//! The first line of a generated file records the sha256 of what the generator wrote
+//! below it; [`load`] generates the model again from the URDF and TOML as they are and
+//! refuses the file if the hashes differ: the MJCF is stale, and a run on it would
+//! report the difference as an engine error. Hand edits below the first line are kept.
+//!
 //! Both variants have the links as a chain of bodies on hinges, and per joint i a rotor on
 //! its own hinge, a fixed tendon `rotor_i / r_i − link_i` with stiffness K_i and
 //! springlength 0 (the spring: its length is q2 − q1), and a motor of gear 1/r_i on the
@@ -14,9 +19,10 @@
 //!   the inertial coupling the Spong model neglects (Nicosia & Tomei) is present.
 
 use std::fmt::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use sha2::{Digest, Sha256};
 
 use super::description::{Description, Shape, Visual};
 
@@ -84,8 +90,84 @@ pub fn path(description: &Description, variant: Variant) -> PathBuf {
 const ROTOR_RADIUS: f64 = 0.025;
 const ROTOR_LENGTH: f64 = 0.03;
 
-/// The MJCF text of a variant.
+/// Why the MJCF of a run cannot be used.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MjcfError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {cause} (generate it with `{command}`)")]
+    Read {
+        /// The MJCF.
+        path: PathBuf,
+        /// What the operating system said.
+        cause: std::io::Error,
+        /// The command that writes it.
+        command: String,
+    },
+    /// The file was generated from other sources than the model files as they are.
+    #[error(
+        "{path} is stale: {model} or {urdf} changed since it was generated; regenerate it with `{command}`"
+    )]
+    Stale {
+        /// The MJCF.
+        path: PathBuf,
+        /// The model TOML.
+        model: PathBuf,
+        /// The URDF.
+        urdf: PathBuf,
+        /// The command that regenerates it.
+        command: String,
+    },
+}
+
+/// The first line of a generated MJCF, before the hash.
+const HASH_PREFIX: &str = "<!-- flexjoint model mjcf, sha256 of the lines below as generated: ";
+
+/// The MJCF text of a variant: the hash line, then the model.
 pub fn generate(d: &Description, variant: Variant) -> String {
+    let body = model(d, variant);
+    format!("{HASH_PREFIX}{} -->\n{body}", hash(&body))
+}
+
+fn hash(text: &str) -> String {
+    Sha256::digest(text.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The MJCF of a variant as MuJoCo should load it, with the path it is known by: the
+/// file beside the TOML if it was generated from the model files as they are, or the
+/// generated text itself for the built-in arm.
+pub fn load(d: &Description, variant: Variant) -> Result<(PathBuf, String), MjcfError> {
+    let path = path(d, variant);
+    if d.embedded {
+        return Ok((path, generate(d, variant)));
+    }
+    let command = format!("flexjoint model mjcf --model {}", d.model_path.display());
+    let text = std::fs::read_to_string(&path).map_err(|cause| MjcfError::Read {
+        path: path.clone(),
+        cause,
+        command: command.clone(),
+    })?;
+    let recorded = text
+        .lines()
+        .next()
+        .and_then(|l| l.strip_prefix(HASH_PREFIX))
+        .and_then(|l| l.strip_suffix(" -->"));
+    if recorded != Some(hash(&model(d, variant)).as_str()) {
+        return Err(MjcfError::Stale {
+            path,
+            model: d.model_path.clone(),
+            urdf: d.urdf_path.clone(),
+            command,
+        });
+    }
+    Ok((path, text))
+}
+
+/// The model lines of the MJCF of a variant.
+fn model(d: &Description, variant: Variant) -> String {
     let mut x = String::new();
     let w = &mut x;
     let _ = writeln!(
@@ -189,7 +271,7 @@ pub fn generate(d: &Description, variant: Variant) -> String {
     x
 }
 
-fn file_name(path: &std::path::Path) -> String {
+fn file_name(path: &Path) -> String {
     path.file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default()
