@@ -32,6 +32,7 @@ pub mod effects;
 pub mod engine;
 pub mod experiment;
 pub mod log;
+pub mod output;
 pub mod reference;
 pub mod report;
 pub mod robot;

@@ -17,13 +17,15 @@ pub struct CsvRecorder {
 }
 
 impl CsvRecorder {
-    /// Creates (truncates) the file for the samples of `engine`; fails with the path
-    /// named if it cannot be written.
+    /// Creates (truncates) the file for the samples of `engine`, under its partial name
+    /// until [`CsvRecorder::finish`] (see [`crate::output`]); fails with the path named
+    /// if it cannot be written.
     pub fn create(path: &Path, engine: &'static str) -> Result<CsvRecorder, RecordError> {
-        let file = File::create(path).map_err(|cause| RecordError::Write {
-            path: path.into(),
-            cause,
-        })?;
+        let file =
+            File::create(crate::output::partial(path)).map_err(|cause| RecordError::Write {
+                path: path.into(),
+                cause,
+            })?;
         Ok(CsvRecorder {
             path: path.into(),
             engine,
@@ -32,12 +34,15 @@ impl CsvRecorder {
         })
     }
 
-    /// Flushes everything written so far.
+    /// Flushes everything written and gives the complete file its name. A recorder
+    /// dropped without it leaves the partial file, readable up to where it stopped.
     pub fn finish(mut self) -> Result<(), RecordError> {
-        self.writer.flush().map_err(|cause| RecordError::Write {
-            path: self.path.clone(),
+        let error = |cause| RecordError::Write {
+            path: crate::output::partial(&self.path),
             cause,
-        })
+        };
+        self.writer.flush().map_err(error)?;
+        crate::output::commit(&self.path).map_err(error)
     }
 
     fn write_row<const N: usize>(&mut self, s: &Sample<N>) -> std::io::Result<()> {
@@ -74,7 +79,7 @@ impl<const N: usize> Recorder<N> for CsvRecorder {
             return Ok(());
         }
         self.write_row(sample).map_err(|cause| RecordError::Write {
-            path: self.path.clone(),
+            path: crate::output::partial(&self.path),
             cause,
         })
     }

@@ -241,10 +241,12 @@ impl McapLog {
         provenance: &Provenance,
     ) -> Result<McapLog, RecordError> {
         let error = |e: mcap::McapError| mcap_error(path, e);
-        let file = File::create(path).map_err(|cause| RecordError::Write {
-            path: path.into(),
-            cause,
-        })?;
+        // Under its partial name until `finish` (see `crate::output`).
+        let file =
+            File::create(crate::output::partial(path)).map_err(|cause| RecordError::Write {
+                path: path.into(),
+                cause,
+            })?;
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Lz4))
             .chunk_size(Some(1 << 20))
@@ -273,8 +275,7 @@ impl McapLog {
             ),
         ];
         for variant in crate::robot::mjcf::Variant::ALL {
-            let mjcf = crate::robot::mjcf::path(description, variant);
-            if let Ok(text) = std::fs::read_to_string(&mjcf) {
+            if let Ok((mjcf, text)) = crate::robot::mjcf::load(description, variant) {
                 files.push((mjcf, text, "application/xml"));
             }
         }
@@ -396,8 +397,18 @@ impl McapLog {
     }
 
     /// Waits for the writer, which writes the summary section and indexes and closes
-    /// the file; returns the first error it met.
+    /// the file, then gives the file its name; returns the first error it met.
     pub fn finish(&self) -> Result<(), RecordError> {
+        self.close()?;
+        crate::output::commit(&self.path).map_err(|cause| RecordError::Write {
+            path: self.path.clone(),
+            cause,
+        })
+    }
+
+    /// Closes the file (readable) under its partial name: for a campaign that failed, so
+    /// that an incomplete recording does not pose as a whole one.
+    pub fn close(&self) -> Result<(), RecordError> {
         drop(self.sender.lock().unwrap_or_else(|p| p.into_inner()).take());
         let thread = self.thread.lock().unwrap_or_else(|p| p.into_inner()).take();
         match thread {

@@ -116,7 +116,8 @@ pub fn grid(
     size: (u32, u32),
 ) -> Result<(), FigureError> {
     fonts();
-    let root = BitMapBackend::new(path, size).into_drawing_area();
+    let partial = crate::output::partial(path);
+    let root = BitMapBackend::new(&partial, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| error(path, e))?;
     let (head, body) = root.split_vertically(44);
     head.draw_text(
@@ -145,7 +146,9 @@ pub fn grid(
         }
         .map_err(|e| error(path, e))?;
     }
-    root.present().map_err(|e| error(path, e))
+    root.present().map_err(|e| error(path, e))?;
+    drop(root);
+    crate::output::commit(path).map_err(|e| error(path, e))
 }
 
 fn chart<DB, X, Y>(
@@ -273,7 +276,8 @@ pub fn heat_map(
         left + cell.0 * columns.len() as u32 + 40,
         top + cell.1 * rows.len() as u32 + 70,
     );
-    let root = BitMapBackend::new(path, size).into_drawing_area();
+    let partial = crate::output::partial(path);
+    let root = BitMapBackend::new(&partial, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| error(path, e))?;
     let text = |s: u32| (FONT, s).into_text_style(&root).color(&BLACK);
     root.draw_text(
@@ -321,7 +325,9 @@ pub fn heat_map(
                 .map_err(|e| error(path, e))?;
         }
     }
-    root.present().map_err(|e| error(path, e))
+    root.present().map_err(|e| error(path, e))?;
+    drop(root);
+    crate::output::commit(path).map_err(|e| error(path, e))
 }
 
 /// Blue (−) white (0) red (+), saturating at ±2 decades.
