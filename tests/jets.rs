@@ -147,6 +147,7 @@ fn check_energy<const N: usize, P: Plant<N>>(plant: &P, start: State<N>, label: 
         300,
         &integrator,
         &mut on_sample,
+        &|| false,
     );
     assert_eq!(ending, Ending::Completed);
     assert!(

@@ -40,5 +40,6 @@ pub fn scenario(controller: ControllerKind) -> Scenario<2> {
         effects: Vec::new(),
         seed: 1,
         stop: Default::default(),
+        progress: Default::default(),
     }
 }

@@ -68,10 +68,6 @@ impl Default for Integrator {
     }
 }
 
-/// The failure message of an integration that used up [`Integrator::max_steps`]: a
-/// step budget, for the studies that set one on purpose.
-pub const MAX_STEPS: &str = "integrator: maximum number of steps reached";
-
 /// How an integration ended.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Ending {
@@ -79,6 +75,17 @@ pub enum Ending {
     Completed,
     /// The sample callback asked to stop (divergence found).
     Stopped,
+    /// A stop request (a signal) ended it between two steps, at time `time`, s.
+    Interrupted {
+        /// Simulation time of the last step taken, s.
+        time: f64,
+    },
+    /// It used up its step budget [`Integrator::max_steps`] at time `time`, s: the run is
+    /// unfinished, not diverged.
+    Budget {
+        /// Simulation time reached, s.
+        time: f64,
+    },
     /// The method failed (step size underflow, too many steps, …) at time `time`.
     Failed {
         /// Simulation time of the failure, s.
@@ -145,6 +152,10 @@ struct Grid<'a> {
     next: usize,
     len: usize,
     on_sample: &'a mut dyn FnMut(f64, &[f64]) -> bool,
+    /// Asked after every step: a stop request ends the integration there.
+    stopped: &'a dyn Fn() -> bool,
+    /// Where a stop request ended it.
+    interrupted: Option<f64>,
 }
 
 impl<Y> Solout<f64, Y> for Grid<'_>
@@ -163,6 +174,10 @@ where
     where
         I: Interpolation<f64, Y> + ?Sized,
     {
+        if (self.stopped)() {
+            self.interrupted = Some(t_curr);
+            return ControlFlag::Terminate;
+        }
         let tolerance = 1e-12 * t_curr.abs().max(1.0);
         while self.next <= self.steps {
             let t = self.next as f64 * self.period;
@@ -188,7 +203,8 @@ where
 
 /// Integrates the closed loop from `x0` (controller state `z0`, W = 0) over
 /// `steps · period` seconds and hands the state vector y to `on_sample` at every grid
-/// time; `on_sample` returns false to stop.
+/// time; `on_sample` returns false to stop. `stopped` is asked after every step (a grid
+/// period may hold millions of them), and true ends the integration there.
 #[allow(clippy::too_many_arguments)]
 pub fn integrate<const N: usize>(
     plant: &dyn Plant<N>,
@@ -200,6 +216,7 @@ pub fn integrate<const N: usize>(
     steps: usize,
     integrator: &Integrator,
     on_sample: &mut dyn FnMut(f64, &[f64]) -> bool,
+    stopped: &dyn Fn() -> bool,
 ) -> Ending {
     let len = 4 * N + z0.len() + 1;
     let mut y0 = vec![0.0; len];
@@ -217,6 +234,8 @@ pub fn integrate<const N: usize>(
         next: 0,
         len,
         on_sample,
+        stopped,
+        interrupted: None,
     };
     let tf = steps as f64 * period;
     let i = integrator;
@@ -241,10 +260,12 @@ pub fn integrate<const N: usize>(
             solve(&mut method, &system, tf, &y0, &mut grid)
         }
     };
-    match result {
-        Ok(()) if grid.next > steps => Ending::Completed,
-        Ok(()) => Ending::Stopped,
-        Err((time, message)) => Ending::Failed { time, message },
+    match (result, grid.interrupted) {
+        (_, Some(time)) => Ending::Interrupted { time },
+        (Ok(()), None) if grid.next > steps => Ending::Completed,
+        (Ok(()), None) => Ending::Stopped,
+        (Err(Failure::Budget(time)), None) => Ending::Budget { time },
+        (Err(Failure::Method { time, message }), None) => Ending::Failed { time, message },
     }
 }
 
@@ -254,7 +275,7 @@ fn solve<Y, S, F>(
     tf: f64,
     y0: &Y,
     grid: &mut Grid,
-) -> Result<(), (f64, String)>
+) -> Result<(), Failure>
 where
     Y: OdeState<f64> + AsRef<[f64]>,
     S: OrdinaryNumericalMethod<f64, Y> + Interpolation<f64, Y>,
@@ -264,14 +285,23 @@ where
         .map(|_| ())
         .map_err(|e| {
             use differential_equations::error::Error as E;
-            match e {
-                E::MaxSteps { t, .. } => (t, MAX_STEPS.into()),
+            let (time, message) = match e {
+                E::MaxSteps { t, .. } => return Failure::Budget(t),
                 E::StepSize { t, .. } => (t, "integrator: step size underflow".into()),
                 E::Stiffness { t, .. } => (t, "integrator: stiffness detected".into()),
                 E::LinearAlgebra { t, msg, .. } => (t, format!("integrator: {msg}")),
                 other => (f64::NAN, format!("integrator: {other:?}")),
-            }
+            };
+            Failure::Method { time, message }
         })
+}
+
+/// Why [`solve`] ended early.
+enum Failure {
+    /// The step budget ran out at this time, s.
+    Budget(f64),
+    /// The method failed.
+    Method { time: f64, message: String },
 }
 
 /// The spectral radius of ∂ẏ/∂y of the closed loop at time `t`, state `x` and controller

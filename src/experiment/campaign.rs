@@ -9,7 +9,8 @@ use rayon::prelude::*;
 
 use super::record::{Tee, Trace};
 use super::{
-    ForDof, Limits, Mode, Outcome, RecordError, Recorder, Scenario, Stop, Timing, dispatch, run,
+    ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Scenario, Stop, Timing,
+    dispatch, run,
 };
 use crate::control::{ControllerKind, Gains};
 use crate::effects::Effect;
@@ -17,8 +18,9 @@ use crate::log::csv::CsvRecorder;
 use crate::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
 use crate::log::scene::Scene;
 use crate::reference::Reference;
-use crate::report::Row;
+use crate::report::{Row, number};
 use crate::robot::description::{ModelError, StiffnessSet};
+use crate::robot::mjcf::{self, MjcfError, Variant};
 use crate::robot::{Description, Plane};
 
 /// Which desired trajectory.
@@ -75,10 +77,20 @@ pub struct Request {
     pub traces: bool,
     /// A request to stop early (signals), shared by the runs.
     pub stop: Stop,
+    /// Where the runs count their control periods (a progress bar), or nowhere.
+    pub progress: Progress,
+    /// The most samples the runs may take, over every run and engine (each one is
+    /// computed, measured and, with a recording, written: about 0.3 kB of MCAP). Default
+    /// [`DEFAULT_MAX_SAMPLES`]; a request past it is refused before anything runs.
+    pub max_samples: f64,
     /// What the recording's `flexjoint` metadata says about the command (its line,
     /// options); the options of the request are added to it.
     pub provenance: BTreeMap<String, String>,
 }
+
+/// The default of [`Request::max_samples`]: 10⁷ samples, 70 times the default job
+/// (14 runs of 10 s at 1 kHz).
+pub const DEFAULT_MAX_SAMPLES: f64 = 1e7;
 
 /// Why a campaign could not run.
 #[derive(Debug, thiserror::Error)]
@@ -94,9 +106,28 @@ pub enum CampaignError {
     #[cfg(feature = "mujoco")]
     #[error(transparent)]
     Mujoco(#[from] crate::engine::mujoco::MujocoError),
+    /// The MJCF is missing or stale.
+    #[error(transparent)]
+    Mjcf(#[from] MjcfError),
     /// Options that do not go together.
     #[error("{0}")]
     Options(String),
+}
+
+/// A path as the file it names: absolute, with the links of its folder resolved (the file
+/// itself may not exist yet), so that two spellings of one file compare equal.
+fn file_key(path: &Path) -> PathBuf {
+    if let Ok(p) = std::fs::canonicalize(path) {
+        return p;
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    match (std::fs::canonicalize(parent), path.file_name()) {
+        (Ok(dir), Some(name)) => dir.join(name),
+        _ => path.to_path_buf(),
+    }
 }
 
 /// One run of a campaign: which law at which stiffness.
@@ -132,6 +163,102 @@ impl Request {
                 self.effects[0].name()
             ));
         }
+        let periods = self.periods();
+        if let Some(k) = self.effects.iter().find_map(|e| match e {
+            Effect::Delay(k) => Some(*k),
+            _ => None,
+        }) && k as f64 > periods
+        {
+            return options(format!(
+                "effect 'delay': {k} control periods is longer than the run ({} periods): no torque would reach the plant",
+                number(periods)
+            ));
+        }
+        let runs = self.specs().len() * self.engines_per_run();
+        let samples = runs as f64 * (periods + 1.0);
+        if samples > self.max_samples {
+            return options(format!(
+                "the runs would take {} samples ({runs} engine run(s) × {} samples), more than --max-samples {}: shorten --duration, lower --rate or raise --max-samples",
+                number(samples),
+                number(periods + 1.0),
+                number(self.max_samples)
+            ));
+        }
+        self.check_outputs()
+    }
+
+    /// Control periods per run: the whole periods within the duration, at least one.
+    fn periods(&self) -> f64 {
+        super::whole_periods(self.duration, self.timing.rate)
+    }
+
+    /// The control periods (ticks) of every run together, as a progress bar counts them.
+    pub fn periods_total(&self) -> u64 {
+        (self.specs().len() as f64 * (self.periods() + 1.0)) as u64
+    }
+
+    /// The engines each run steps: one, or MuJoCo with the analytic model in lockstep.
+    fn engines_per_run(&self) -> usize {
+        match self.engines {
+            Engines::Analytic => 1,
+            Engines::Mujoco | Engines::Both => 2,
+        }
+    }
+
+    /// Every file the request writes, with the option that names it.
+    pub fn outputs(&self) -> Vec<(&'static str, PathBuf)> {
+        let specs = self.specs();
+        let mut outputs: Vec<(&'static str, PathBuf)> = Vec::new();
+        if let Some(path) = &self.mcap {
+            outputs.push(("--mcap", path.clone()));
+        }
+        if let Some(path) = &self.csv {
+            for spec in &specs {
+                let streams = self.streams(spec.controller);
+                for &engine in &streams {
+                    outputs.push((
+                        "--csv",
+                        csv_path(
+                            path,
+                            specs.len() > 1,
+                            &spec.stiffness,
+                            streams.len() > 1,
+                            engine,
+                        ),
+                    ));
+                }
+            }
+        }
+        outputs
+    }
+
+    /// No two outputs onto one file, and no output onto one of the model's files.
+    fn check_outputs(&self) -> Result<(), CampaignError> {
+        let d = &self.description;
+        let mut inputs: Vec<(&str, PathBuf)> = Vec::new();
+        if !d.embedded {
+            inputs.push(("model file", d.model_path.clone()));
+            inputs.push(("URDF", d.urdf_path.clone()));
+            for variant in Variant::ALL {
+                inputs.push(("MJCF", mjcf::path(d, variant)));
+            }
+        }
+        let outputs = self.outputs();
+        for (i, (option, path)) in outputs.iter().enumerate() {
+            let key = file_key(path);
+            if let Some((other, _)) = outputs[..i].iter().find(|(_, p)| file_key(p) == key) {
+                return Err(CampaignError::Options(format!(
+                    "{other} and {option} would both write {}",
+                    path.display()
+                )));
+            }
+            if let Some((what, _)) = inputs.iter().find(|(_, p)| file_key(p) == key) {
+                return Err(CampaignError::Options(format!(
+                    "{option} {} would overwrite the model's {what}",
+                    path.display()
+                )));
+            }
+        }
         Ok(())
     }
 
@@ -153,7 +280,7 @@ impl Request {
         &self,
         controller: ControllerKind,
         stiffness: &StiffnessSet,
-    ) -> Result<Scenario<N>, ModelError> {
+    ) -> Result<Scenario<N>, CampaignError> {
         let plant = self
             .description
             .robot::<N>(self.plane, &stiffness.stiffness)?;
@@ -162,9 +289,14 @@ impl Request {
             ReferenceKind::Sinusoid => Reference::paper(),
             ReferenceKind::RestToRest => Reference::rest_to_rest(self.duration / 2.0),
         };
+        let model = plant.with_link_scale(1.0 + self.parameter_error);
+        // A law that does not fit the robot says so here, before any run builds it.
+        controller
+            .fits(&model, &gains)
+            .map_err(|e| CampaignError::Options(format!("{}: {e}", controller.name())))?;
         Ok(Scenario {
             start: Scenario::paper_start(&plant, &reference),
-            model: plant.with_link_scale(1.0 + self.parameter_error),
+            model,
             plant,
             gains,
             reference,
@@ -175,10 +307,11 @@ impl Request {
             effects: self.effects.clone(),
             seed: self.seed,
             stop: self.stop.clone(),
+            progress: self.progress.clone(),
         })
     }
 
-    /// The engine names whose streams are written (CSV) for this request.
+    /// The engines whose rows a run of `controller` reports (and whose streams CSV writes).
     fn streams(&self, controller: ControllerKind) -> Vec<&'static str> {
         match self.engines {
             Engines::Analytic if controller.is_rigid() => vec!["rigid"],
@@ -268,6 +401,23 @@ impl Request {
         }
     }
 
+    /// The rows of a run that a stop request kept from starting: interrupted at 0 s.
+    fn not_started(&self, spec: &RunSpec) -> Vec<Row> {
+        self.streams(spec.controller)
+            .into_iter()
+            .map(|engine| {
+                Row::new(
+                    spec.controller,
+                    &spec.stiffness,
+                    self.plane,
+                    &self.timing,
+                    self.duration,
+                    Outcome::not_started(engine),
+                )
+            })
+            .collect()
+    }
+
     /// Runs one scenario, feeding `recorder`, and returns its rows.
     fn run_one<const N: usize>(
         &self,
@@ -290,13 +440,12 @@ impl Request {
             #[cfg(feature = "mujoco")]
             Engines::Mujoco | Engines::Both => {
                 use crate::engine::mujoco::{MujocoEngine, Setup};
-                use crate::robot::mjcf::{self, Variant};
                 let variant = if self.effects.contains(&Effect::Coupling) {
                     Variant::Complete
                 } else {
                     Variant::Spong
                 };
-                let path = mjcf::path(&self.description, variant);
+                let (path, xml) = mjcf::load(&self.description, variant)?;
                 let joints = self.description.joint_names();
                 let setup = Setup {
                     path: &path,
@@ -306,7 +455,7 @@ impl Request {
                     dt: self.timing.dt(),
                     effects: &self.effects,
                 };
-                let mut mujoco = MujocoEngine::<N>::new(&setup, &scenario.start)?;
+                let mut mujoco = MujocoEngine::<N>::from_xml(&setup, &xml, &scenario.start)?;
                 let mut analytic = scenario.spong_engine();
                 let (a, m, differences) =
                     super::run_lockstep(scenario, &mut analytic, &mut mujoco, recorder)?;
@@ -335,10 +484,7 @@ impl ForDof for Execute<'_> {
         let specs = request.specs();
         // A law that does not fit the robot says so before any file is opened.
         for spec in &specs {
-            let scenario = request.scenario::<N>(spec.controller, &spec.stiffness)?;
-            spec.controller
-                .fits(&scenario.model, &scenario.gains)
-                .map_err(|e| CampaignError::Options(format!("{}: {e}", spec.controller.name())))?;
+            request.scenario::<N>(spec.controller, &spec.stiffness)?;
         }
         let log = match &request.mcap {
             Some(path) => Some(McapLog::create(
@@ -351,8 +497,8 @@ impl ForDof for Execute<'_> {
         let scene = Scene::new(&request.description);
         let run = |spec: &RunSpec| -> Result<Vec<Row>, CampaignError> {
             if request.stop.requested().is_some() {
-                // Stopped before this run began: nothing to report.
-                return Ok(Vec::new());
+                // Stopped before this run began: its rows say so, and no file is opened.
+                return Ok(request.not_started(spec));
             }
             let scenario = request.scenario::<N>(spec.controller, &spec.stiffness)?;
             let streams = request.streams(spec.controller);
@@ -389,7 +535,10 @@ impl ForDof for Execute<'_> {
                 recorders.push(m);
             }
             let rows = request.run_one::<N>(spec, &scenario, &mut Tee(recorders));
-            csv.into_iter().try_for_each(CsvRecorder::finish)?;
+            // A run that failed leaves its CSV files under their partial names.
+            if rows.is_ok() {
+                csv.into_iter().try_for_each(CsvRecorder::finish)?;
+            }
             let rows: Vec<Row> = rows?
                 .into_iter()
                 .map(|row| {
@@ -406,8 +555,13 @@ impl ForDof for Execute<'_> {
             Ok(rows)
         };
         let rows: Result<Vec<Vec<Row>>, CampaignError> = specs.par_iter().map(run).collect();
-        // Close the recording whatever happened, so that it is readable up to the failure.
-        let closed = log.as_ref().map_or(Ok(()), McapLog::finish);
+        // Close the recording whatever happened, so that it is readable up to the failure;
+        // after a failure it keeps its partial name.
+        let closed = match (&log, &rows) {
+            (None, _) => Ok(()),
+            (Some(log), Ok(_)) => log.finish(),
+            (Some(log), Err(_)) => log.close(),
+        };
         let rows = rows?;
         closed?;
         Ok(rows.into_iter().flatten().collect())

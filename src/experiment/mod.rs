@@ -87,6 +87,20 @@ impl Timing {
     }
 }
 
+/// The whole control periods at `rate` (Hz) within `duration` (s), at least one: a
+/// product within 1e-9 of a whole number counts as that number (0.3 s at 1 kHz is 300
+/// periods, not 299).
+pub fn whole_periods(duration: f64, rate: f64) -> f64 {
+    let x = duration * rate;
+    let n = x.round();
+    let periods = if (x - n).abs() <= 1e-9 * n.abs().max(1.0) {
+        n
+    } else {
+        x.floor()
+    };
+    periods.max(1.0)
+}
+
 /// Bounds past which a run is declared diverged (besides NaN and infinity).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Limits {
@@ -176,6 +190,8 @@ pub struct Scenario<const N: usize> {
     pub seed: u64,
     /// A request to stop early (a signal to the process).
     pub stop: Stop,
+    /// Where the run counts its control periods (a progress bar), or nowhere.
+    pub progress: Progress,
 }
 
 /// A request to stop runs early, shared by every run of a campaign: the number of the
@@ -198,6 +214,25 @@ impl Stop {
     }
 }
 
+/// A count of control periods done, shared by the runs of a campaign: a progress bar
+/// on the terminal, or nothing.
+#[derive(Clone, Debug, Default)]
+pub struct Progress(Option<indicatif::ProgressBar>);
+
+impl Progress {
+    /// Progress shown by `bar`, whose length is the number of control periods to run.
+    pub fn new(bar: indicatif::ProgressBar) -> Progress {
+        Progress(Some(bar))
+    }
+
+    /// One more control period done.
+    pub fn tick(&self) {
+        if let Some(bar) = &self.0 {
+            bar.inc(1);
+        }
+    }
+}
+
 impl<const N: usize> Scenario<N> {
     /// arm.md's start: at rest, q1(0) = q1d(0) + [0.2, −0.2, 0.2, …], q̇ = 0, springs
     /// preloaded to hold the links (q2 = q1 + K⁻¹ g(q1)).
@@ -206,9 +241,10 @@ impl<const N: usize> Scenario<N> {
         plant.rest_state(&(reference.jet(0.0).position() + offset))
     }
 
-    /// Number of control periods.
+    /// Number of control periods: the whole periods within the duration (at least one),
+    /// so that a run never simulates past its duration by more than rounding.
     pub fn steps(&self) -> usize {
-        (self.duration * self.timing.rate).round().max(1.0) as usize
+        whole_periods(self.duration, self.timing.rate) as usize
     }
 
     /// The engine that runs this scenario in sampled mode on the analytic side: the
@@ -254,6 +290,30 @@ pub struct Outcome {
     pub divergence: Option<Divergence>,
     /// Simulation time at which a stop request ended the run, s.
     pub interrupted: Option<f64>,
+    /// Where a budget ended the run before its end (neither diverged nor interrupted).
+    pub unfinished: Option<Unfinished>,
+}
+
+impl Outcome {
+    /// The outcome of a run that a stop request prevented from starting: no sample.
+    pub fn not_started(engine: &'static str) -> Outcome {
+        Outcome {
+            engine,
+            metrics: Metrics::default(),
+            divergence: None,
+            interrupted: Some(0.0),
+            unfinished: None,
+        }
+    }
+}
+
+/// A run that a budget ended early: where, and which budget.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Unfinished {
+    /// Simulation time reached, s.
+    pub time: f64,
+    /// The budget that ran out, e.g. "step budget: 2000 integrator steps used up".
+    pub cause: String,
 }
 
 /// Runs a scenario on the analytic side (Spong model, or rigid model for the baseline)

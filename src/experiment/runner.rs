@@ -4,7 +4,7 @@ use nalgebra::SVector;
 
 use super::metrics::MetricsRecorder;
 use super::record::{Difference, RecordError, Recorder, Sample};
-use super::{Divergence, Outcome, Scenario};
+use super::{Divergence, Outcome, Scenario, Stop, Unfinished};
 use crate::control::{Controller, Output};
 use crate::effects::Loop;
 use crate::engine::Engine;
@@ -110,8 +110,9 @@ impl<'a, const N: usize> Stream<'a, N> {
     }
 
     /// Holds the torque over one control period: the controller state by forward Euler,
-    /// the plant by its engine's steps.
-    fn advance(&mut self, period: f64, substeps: usize) {
+    /// the plant by its engine's steps. A stop request is read every
+    /// [`STOP_CHECK_STEPS`] steps, since a period may hold billions of them.
+    fn advance(&mut self, period: f64, substeps: usize, stop: &Stop) {
         if !self.alive() {
             return;
         }
@@ -119,7 +120,11 @@ impl<'a, const N: usize> Stream<'a, N> {
             .iter_mut()
             .zip(&self.z_dot)
             .for_each(|(z, dz)| *z += period * dz);
-        for _ in 0..substeps {
+        for step in 0..substeps {
+            if step % STOP_CHECK_STEPS == STOP_CHECK_STEPS - 1 && stop.requested().is_some() {
+                self.interrupted = Some(self.engine.time());
+                return;
+            }
             if let Err(e) = self.engine.step(&self.applied) {
                 self.divergence = Some(Divergence {
                     time: self.engine.time(),
@@ -137,9 +142,13 @@ impl<'a, const N: usize> Stream<'a, N> {
             metrics: self.metrics.metrics(),
             divergence: self.divergence.clone(),
             interrupted: self.interrupted,
+            unfinished: None,
         }
     }
 }
+
+/// How many plant steps a sampled run takes between two reads of the stop request.
+const STOP_CHECK_STEPS: usize = 4096;
 
 /// The largest MuJoCo − analytic differences over a lockstep run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
@@ -168,10 +177,11 @@ fn run_streams<const N: usize>(
         if scenario.stop.requested().is_some() {
             streams
                 .iter_mut()
-                .filter(|s| s.alive())
+                .filter(|s| s.alive() && s.interrupted.is_none())
                 .for_each(|s| s.interrupted = Some(t));
             break;
         }
+        scenario.progress.tick();
         let reference = scenario.reference.jet(t);
         let mut ticks = Vec::with_capacity(streams.len());
         for stream in streams.iter_mut() {
@@ -201,7 +211,9 @@ fn run_streams<const N: usize>(
         if k == steps || streams.iter().all(|s| !s.alive()) {
             break;
         }
-        streams.iter_mut().for_each(|s| s.advance(period, substeps));
+        streams
+            .iter_mut()
+            .for_each(|s| s.advance(period, substeps, &scenario.stop));
     }
     Ok(differences)
 }
@@ -299,6 +311,7 @@ fn integrate_loop<const N: usize>(
             interrupted = Some(t);
             return false;
         }
+        scenario.progress.tick();
         let x = State::<N>::read_from(y);
         if let Some((signal, value)) = scenario.limits.check_state(&x) {
             divergence = Some(Divergence {
@@ -349,21 +362,39 @@ fn integrate_loop<const N: usize>(
         scenario.steps(),
         &scenario.timing.integrator,
         &mut on_sample,
+        &|| scenario.stop.requested().is_some(),
     );
     if let Some(e) = failure {
         return Err(e);
     }
-    if let Ending::Failed { time, message } = ending {
-        divergence.get_or_insert(Divergence {
-            time,
-            signal: message,
-            value: f64::NAN,
-        });
+    let mut unfinished = None;
+    match ending {
+        Ending::Failed { time, message } => {
+            divergence.get_or_insert(Divergence {
+                time,
+                signal: message,
+                value: f64::NAN,
+            });
+        }
+        Ending::Interrupted { time } => {
+            interrupted.get_or_insert(time);
+        }
+        Ending::Budget { time } => {
+            unfinished = Some(Unfinished {
+                time,
+                cause: format!(
+                    "step budget: {} integrator steps used up",
+                    scenario.timing.integrator.max_steps
+                ),
+            })
+        }
+        Ending::Completed | Ending::Stopped => {}
     }
     Ok(Outcome {
         engine,
         metrics: metrics.metrics(),
         divergence,
         interrupted,
+        unfinished,
     })
 }

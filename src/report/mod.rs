@@ -41,7 +41,8 @@ pub struct Row {
     pub rms_torque: f64,
     /// Σ|Δu| over the control grid and the joints, N·m.
     pub torque_variation: f64,
-    /// "completed" (reached the end within the bounds), "diverged" or "interrupted".
+    /// "completed" (reached the end within the bounds), "diverged", "interrupted" (a
+    /// signal stopped it) or "unfinished" (a budget ended it: see `unfinished_cause`).
     pub status: &'static str,
     /// Time of divergence, s, or null.
     pub diverged_at: Option<f64>,
@@ -49,6 +50,10 @@ pub struct Row {
     pub diverged_signal: Option<String>,
     /// Simulation time at which a signal stopped the run, s, or null.
     pub interrupted_at: Option<f64>,
+    /// Simulation time at which a budget ended the run, s, or null.
+    pub unfinished_at: Option<f64>,
+    /// The budget that ended it ("step budget: 2000 integrator steps used up"), or null.
+    pub unfinished_cause: Option<String>,
     /// max over the run of |x_mujoco − x_analytic|∞ (MuJoCo rows of lockstep runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_state_difference: Option<f64>,
@@ -91,12 +96,19 @@ impl Row {
             peak_torque: m.peak_torque,
             rms_torque: m.rms_torque,
             torque_variation: m.torque_variation,
-            status: match (&outcome.divergence, outcome.interrupted) {
-                (Some(_), _) => "diverged",
-                (None, Some(_)) => "interrupted",
-                (None, None) => "completed",
+            status: match (
+                &outcome.divergence,
+                outcome.interrupted,
+                &outcome.unfinished,
+            ) {
+                (Some(_), _, _) => "diverged",
+                (None, Some(_), _) => "interrupted",
+                (None, None, Some(_)) => "unfinished",
+                (None, None, None) => "completed",
             },
             interrupted_at: outcome.interrupted,
+            unfinished_at: outcome.unfinished.as_ref().map(|u| u.time),
+            unfinished_cause: outcome.unfinished.map(|u| u.cause),
             diverged_at: outcome.divergence.as_ref().map(|d| d.time),
             diverged_signal: outcome.divergence.map(|d| d.signal),
             max_state_difference: None,
@@ -121,6 +133,48 @@ impl Row {
     pub fn diverged(&self) -> bool {
         self.diverged_at.is_some()
     }
+
+    /// Whether the run reached its end within the bounds.
+    pub fn completed(&self) -> bool {
+        self.status == "completed"
+    }
+
+    /// The status with its time and cause: "diverged at 0.0123 s (u_1)", "interrupted
+    /// at 2.5 s", "unfinished at 0.4 s (step budget: …)" or "completed".
+    pub fn describe_status(&self) -> String {
+        match (
+            &self.diverged_at,
+            &self.diverged_signal,
+            self.interrupted_at,
+            &self.unfinished_at,
+            &self.unfinished_cause,
+        ) {
+            (Some(t), Some(signal), _, _, _) => format!("diverged at {} s ({signal})", number(*t)),
+            (_, _, Some(t), _, _) => format!("interrupted at {} s", number(t)),
+            (_, _, _, Some(t), Some(cause)) => format!("unfinished at {} s ({cause})", number(*t)),
+            _ => "completed".to_string(),
+        }
+    }
+}
+
+/// A number in a message: as Rust writes it (shortest form that reads back exactly)
+/// between 1e-4 and 1e15, in exponent notation outside, so that 1e308 is not 309 digits.
+pub fn number(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&v.abs()) {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// A measure in the summary table: 4 decimals between 1e-3 and 1e6 (and 0), 4
+/// significant digits in exponent notation outside.
+fn measure(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-3..1e6).contains(&v.abs()) {
+        format!("{v:.4}")
+    } else {
+        format!("{v:.3e}")
+    }
 }
 
 /// A plain-text table of rows, one line per run.
@@ -141,11 +195,7 @@ pub fn table(rows: &[Row]) -> String {
     ];
     let mut lines: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
     for r in rows {
-        let status = match (&r.diverged_at, &r.diverged_signal, r.interrupted_at) {
-            (Some(t), Some(signal), _) => format!("diverged at {t:.4} s ({signal})"),
-            (_, _, Some(t)) => format!("interrupted at {t:.4} s"),
-            _ => "completed".to_string(),
-        };
+        let status = r.describe_status();
         lines.push(vec![
             r.engine.to_string(),
             r.mode.to_string(),
@@ -154,9 +204,9 @@ pub fn table(rows: &[Row]) -> String {
             r.stiffness_set.clone(),
             format!("{:.3e}", r.rms_error),
             format!("{:.3e}", r.final_error),
-            format!("{:.4}", r.peak_torque),
-            format!("{:.4}", r.rms_torque),
-            format!("{:.4}", r.torque_variation),
+            measure(r.peak_torque),
+            measure(r.rms_torque),
+            measure(r.torque_variation),
             r.max_state_difference
                 .map_or(String::new(), |d| format!("{d:.3e}")),
             status,

@@ -23,7 +23,6 @@ use nalgebra::{DMatrix, DVector, SVector};
 
 use super::{Setup, StudyError, log_slope, paper_order, write};
 use crate::control::{Controller, ControllerKind};
-use crate::engine::continuous::MAX_STEPS;
 use crate::experiment::{
     self, ForDof, Mode, Recorder, Scenario, Timing, Trace, dispatch, fastest_rate,
 };
@@ -319,18 +318,11 @@ impl ForDof for Sweep<'_> {
             .map(|(item, row, trace)| {
                 let baseline = rigid.iter().find(|(k, _)| *k == item.k).map(|(_, t)| t);
                 let gap_to_rigid = trace.zip(baseline).map(|(t, b)| max_gap(&t, b));
-                let budget_used = row.diverged_signal.as_deref() == Some(MAX_STEPS);
-                let (horizon, row) = match budget_used {
-                    true => (
-                        row.metrics.end_time,
-                        Row {
-                            status: "completed",
-                            diverged_at: None,
-                            diverged_signal: None,
-                            ..row
-                        },
-                    ),
-                    false => (item.horizon, row),
+                // A run the step budget ended is unfinished: its horizon is where it got to.
+                let budget_used = row.status == "unfinished";
+                let horizon = match budget_used {
+                    true => row.metrics.end_time,
+                    false => item.horizon,
                 };
                 Point {
                     k: item.k,

@@ -72,6 +72,8 @@ pub struct Setup {
     pub progress: bool,
     /// A request to stop early.
     pub stop: Stop,
+    /// The most samples one campaign of the study may take ([`Request::max_samples`]).
+    pub max_samples: f64,
     /// What recordings say about the command that made them.
     pub provenance: BTreeMap<String, String>,
 }
@@ -116,6 +118,8 @@ impl Setup {
             mcap: None,
             traces: false,
             stop: self.stop.clone(),
+            progress: Default::default(),
+            max_samples: self.max_samples,
             provenance: self.provenance.clone(),
         }
     }
@@ -204,9 +208,10 @@ pub fn log_slope(points: &[(f64, f64)]) -> Option<f64> {
     (sxx > 0.0).then(|| sxy / sxx)
 }
 
-/// Writes a text file in the output folder.
+/// Writes a text file in the output folder (under a partial name until it is whole:
+/// see [`crate::output`]).
 pub fn write(path: &Path, text: &str) -> Result<(), StudyError> {
-    std::fs::write(path, text).map_err(|cause| StudyError::Write {
+    crate::output::write(path, text.as_bytes()).map_err(|cause| StudyError::Write {
         path: path.into(),
         cause,
     })

@@ -118,14 +118,14 @@ impl Noise {
         let series = self.series(controller, set);
         let Some(base) = series
             .iter()
-            .find(|(s, r)| *s == 0.0 && !r.diverged())
+            .find(|(s, r)| *s == 0.0 && r.completed())
             .map(|(_, r)| measure(r))
         else {
             return (None, None);
         };
         let points: Vec<(f64, f64)> = series
             .iter()
-            .filter(|(s, r)| *s > 0.0 && !r.diverged())
+            .filter(|(s, r)| *s > 0.0 && r.completed())
             .map(|(s, r)| (*s, measure(r) - base))
             .collect();
         (log_slope(&points), points.last().map(|p| p.1))

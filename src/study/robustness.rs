@@ -134,17 +134,18 @@ pub fn run(setup: &Setup, options: &Options) -> Result<Robustness, StudyError> {
 
 impl Robustness {
     /// measure(run) / measure(nominal run) for the law at `index` in campaign order and
-    /// column `column`: NaN if the run diverged, `None` if the nominal run did.
+    /// column `column`: NaN if the run did not complete (diverged, or stopped early),
+    /// `None` if the nominal run did not.
     pub fn ratio(&self, column: usize, index: usize, measure: Measure) -> Option<f64> {
         let nominal = &self.rows[0][index];
-        if nominal.diverged() {
+        if !nominal.completed() {
             return None;
         }
         let run = &self.rows[column][index];
-        Some(if run.diverged() {
-            f64::NAN
-        } else {
+        Some(if run.completed() {
             measure(run) / measure(nominal)
+        } else {
+            f64::NAN
         })
     }
 
@@ -198,19 +199,16 @@ impl Robustness {
                     r.equation.into(),
                     figures::diag(&r.stiffness),
                     column.label.clone(),
-                    match (&r.diverged_at, &r.diverged_signal) {
-                        (Some(t), Some(s)) => format!("diverged at {t:.3} s ({s})"),
-                        _ => r.status.into(),
-                    },
+                    r.describe_status(),
                     sci(r.rms_error),
                     sci(r.peak_torque),
                     sci(r.torque_variation),
                 ];
                 for (_, measure) in MEASURES {
-                    cells.push(
-                        self.ratio(c, i, measure)
-                            .map_or("nominal diverged".into(), |v| format!("{v:.3}")),
-                    );
+                    cells.push(self.ratio(c, i, measure).map_or_else(
+                        || format!("nominal {}", nominal[i].status),
+                        |v| format!("{v:.3}"),
+                    ));
                 }
                 cells.push(r.max_state_difference.map_or(String::new(), sci));
                 table.push(cells);

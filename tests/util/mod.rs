@@ -81,6 +81,7 @@ pub fn continuous<const N: usize>(
         effects: Vec::new(),
         seed: 1,
         stop: Default::default(),
+        progress: Default::default(),
     }
 }
 
@@ -183,6 +184,45 @@ pub fn study_setup(name: &str) -> flexjoint::study::Setup {
         out: scratch(name),
         progress: false,
         stop: Default::default(),
+        max_samples: flexjoint::experiment::campaign::DEFAULT_MAX_SAMPLES,
         provenance: Default::default(),
     }
+}
+
+/// Runs with bad input and returns the one line it printed.
+pub fn error_of(args: &[&str], code: i32) -> String {
+    let run = flexjoint(args);
+    assert_eq!(
+        run.code, code,
+        "exit code of {args:?}; stderr: {}",
+        run.stderr
+    );
+    assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
+    let lines: Vec<&str> = run.stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "not one line: {}", run.stderr);
+    lines[0].to_string()
+}
+
+/// A 6-joint spatial chain in `dir` (six.toml beside six.urdf): more than the adaptive
+/// law's over-parametrisation allows, fine for the other laws.
+pub fn six_joint_chain(dir: &Path) -> PathBuf {
+    let axes = ["0 0 1", "0 1 0", "0 1 0", "0 0 1", "0 1 0", "0 0 1"];
+    let mut urdf =
+        String::from("<?xml version=\"1.0\"?>\n<robot name=\"six\">\n  <link name=\"base\"/>\n");
+    let mut toml = String::from("name = \"six\"\nurdf = \"six.urdf\"\n");
+    let mut parent = "base".to_string();
+    for (i, axis) in axes.iter().enumerate() {
+        urdf += &format!(
+            "  <joint name=\"j{i}\" type=\"revolute\"><parent link=\"{parent}\"/><child link=\"l{i}\"/>\
+             <origin xyz=\"0 0 0.2\"/><axis xyz=\"{axis}\"/><limit effort=\"10\" velocity=\"10\" lower=\"-3\" upper=\"3\"/></joint>\n\
+             <link name=\"l{i}\"><inertial><origin xyz=\"0.05 0.02 0.1\"/><mass value=\"1\"/>\
+             <inertia ixx=\"0.01\" iyy=\"0.012\" izz=\"0.008\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>\n"
+        );
+        toml += &format!("[[joints]]\nname = \"j{i}\"\nrotor_inertia = 0.01\nstiffness = 100.0\n");
+        parent = format!("l{i}");
+    }
+    urdf += "</robot>\n";
+    std::fs::write(dir.join("six.urdf"), urdf).unwrap();
+    std::fs::write(dir.join("six.toml"), toml).unwrap();
+    dir.join("six.toml")
 }
