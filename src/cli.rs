@@ -1,20 +1,22 @@
 //! The command line: clap types, and their validation into library requests.
 
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize};
+use std::sync::atomic::AtomicUsize;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use flexjoint::control::ControllerKind;
 use flexjoint::effects::Effect;
 use flexjoint::engine::continuous::{Integrator, Method};
-use flexjoint::experiment::campaign::{self, Engines, ReferenceKind, Request};
-use flexjoint::experiment::{Mode, Stop, Timing};
-use flexjoint::report;
+use flexjoint::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
+use flexjoint::experiment::{Mode, Progress, Stop, Timing};
+use flexjoint::report::{self, number};
 use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, Plane};
 use flexjoint::study::{self, Setup};
@@ -51,9 +53,13 @@ enum Command {
 
 #[derive(Debug, Clone, Args)]
 struct StudyArgs {
-    /// Robot description: a TOML file beside its URDF.
-    #[arg(long, value_name = "TOML", default_value = "models/arm2.toml")]
-    model: PathBuf,
+    /// Robot description: a TOML file beside its URDF [default: the built-in arm2, the
+    /// same as models/arm2.toml].
+    #[arg(long, value_name = "TOML")]
+    model: Option<PathBuf>,
+    /// The most samples a campaign of the study may take (over its runs and engines).
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_SAMPLES)]
+    max_samples: f64,
     /// Plane of motion.
     #[arg(long, value_enum, default_value_t = PlaneArg::Horizontal)]
     plane: PlaneArg,
@@ -238,9 +244,10 @@ enum FormatArg {
 
 #[derive(Debug, Clone, Args)]
 struct RunArgs {
-    /// Robot description: a TOML file beside its URDF.
-    #[arg(long, value_name = "TOML", default_value = "models/arm2.toml")]
-    model: PathBuf,
+    /// Robot description: a TOML file beside its URDF [default: the built-in arm2, the
+    /// same as models/arm2.toml].
+    #[arg(long, value_name = "TOML")]
+    model: Option<PathBuf>,
     /// Simulator.
     #[arg(long, value_enum, default_value_t = EngineArg::Analytic)]
     engine: EngineArg,
@@ -279,6 +286,14 @@ struct RunArgs {
     /// Absolute tolerance of continuous mode.
     #[arg(long, default_value_t = 1e-11)]
     atol: f64,
+    /// Most integrator steps per run in continuous mode; a run that uses them up is
+    /// reported `unfinished`.
+    #[arg(long, default_value_t = Integrator::default().max_steps)]
+    step_budget: usize,
+    /// The most samples the runs may take, over every run and engine (about 0.3 kB of
+    /// MCAP each): a longer request is refused before it starts.
+    #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_SAMPLES)]
+    max_samples: f64,
     /// Unmodelled effect NAME[=VALUE] on the MuJoCo side (repeatable): damping, friction,
     /// coupling, stiffness, rotor-inertia, payload (model effects); saturation, noise,
     /// delay (loop effects, also on --engine analytic).
@@ -299,9 +314,10 @@ struct RunArgs {
     /// Output format of the summary.
     #[arg(long, value_enum, default_value_t = FormatArg::Table)]
     format: FormatArg,
-    /// Write the time series of a single-controller run as CSV (default path under --out).
-    #[arg(long, value_name = "PATH", num_args = 0..=1, default_missing_value = "")]
-    csv: Option<PathBuf>,
+    /// Write the time series of a single-controller run as CSV (bare --csv:
+    /// <out>/<robot>-<controller>.csv).
+    #[arg(long, value_name = "PATH", num_args = 0..=1)]
+    csv: Option<Option<PathBuf>>,
     /// Write the MCAP recording here (default: <out>/<robot>-<engine>-<mode>.mcap).
     #[arg(long, value_name = "PATH", conflicts_with = "no_mcap")]
     mcap: Option<PathBuf>,
@@ -330,35 +346,66 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
 }
 
 impl StudyArgs {
+    /// The study's setup; its output folder is created (and the signal handlers are in
+    /// place) before anything runs.
     fn setup(self, study: &str) -> anyhow::Result<Setup> {
-        let description = Description::load(&self.model)?;
-        Ok(Setup {
+        positive("--max-samples", self.max_samples)?;
+        let description = load_model(self.model.as_deref())?;
+        let setup = Setup {
             description,
             plane: plane(self.plane),
             out: self.out.unwrap_or_else(|| Path::new("logs").join(study)),
             progress: true,
             stop: Stop::new(interruption()?),
+            max_samples: self.max_samples,
             provenance: [(
                 "command".to_string(),
                 std::env::args().collect::<Vec<_>>().join(" "),
             )]
             .into(),
-        })
+        };
+        setup.folder()?;
+        Ok(setup)
     }
+}
+
+/// The robot: the TOML at `path`, or the built-in arm.
+fn load_model(path: Option<&Path>) -> anyhow::Result<Description> {
+    Ok(match path {
+        Some(path) => Description::load(path)?,
+        None => Description::builtin()?,
+    })
+}
+
+/// Writes one line to standard error (a closed stderr is ignored: there is nowhere left
+/// to say anything).
+pub fn say(line: &str) {
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
+/// Writes `text` to standard output: a closed or full stdout is an error of the command,
+/// reported on one line, not a panic.
+fn emit(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .context("cannot write to standard output")
 }
 
 /// Prints a study's outputs and how long it took; the exit code says whether a signal
 /// stopped it.
-fn finish(setup: &Setup, files: &[PathBuf], started: Instant) -> ExitCode {
+fn finish(setup: &Setup, files: &[PathBuf], started: Instant) -> anyhow::Result<ExitCode> {
+    let mut text = String::new();
     for f in files {
-        println!("wrote {}", f.display());
+        text += &format!("wrote {}\n", f.display());
     }
-    println!(
-        "outputs in {} ({:.1} s)",
+    text += &format!(
+        "outputs in {} ({:.1} s)\n",
         setup.out.display(),
         started.elapsed().as_secs_f64()
     );
-    stopped(&setup.stop, "the runs ended early").unwrap_or(ExitCode::SUCCESS)
+    emit(&text)?;
+    Ok(stopped(&setup.stop, "the runs ended early").unwrap_or(ExitCode::SUCCESS))
 }
 
 /// If a signal asked to stop: says so and returns 128 + the signal.
@@ -369,13 +416,18 @@ fn stopped(stop: &Stop, what: &str) -> Option<ExitCode> {
     } else {
         "SIGTERM"
     };
-    eprintln!("flexjoint: stopped by {name}; {what}, every output closed and readable");
+    say(&format!(
+        "flexjoint: stopped by {name}; {what}, every output closed and readable"
+    ));
     Some(ExitCode::from(128 + signal as u8))
 }
 
 fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     positive("--k-max", args.k_max)?;
+    if args.step_budget == 0 {
+        bail!("--step-budget must be at least 1, got 0");
+    }
     let setup = args.study.setup("paper")?;
     let options = study::continuity::Options {
         points: args.points,
@@ -401,7 +453,7 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     if !args.no_mcap {
         files.push(setup.file("paper.mcap")?);
     }
-    print!("{}", study::paper::metrics_table(&rows).markdown());
+    let mut text = study::paper::metrics_table(&rows).markdown();
     if let Some(path) = &args.golden {
         study::paper::write_golden(path, &rows)?;
         files.push(path.clone());
@@ -413,8 +465,8 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .filter(|f| f.measure == "peak |u|" || f.measure == "max ‖u − u_SL‖")
         {
-            println!(
-                "continuity: {} {}, {:?} start: ∝ k^{}",
+            text += &format!(
+                "continuity: {} {}, {:?} start: ∝ k^{}\n",
                 fit.controller.equation(),
                 fit.measure,
                 fit.start,
@@ -422,16 +474,17 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
             );
         }
     }
-    Ok(finish(&setup, &files, started))
+    emit(&text)?;
+    finish(&setup, &files, started)
 }
 
 fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    positive("--rate", args.rate)?;
-    positive("--duration", args.duration)?;
+    control_grid("--rate", args.rate, args.duration)?;
     if let Some(bad) = args.levels.iter().find(|l| !(**l >= 0.0 && l.is_finite())) {
-        bail!("--levels must be non-negative, got {bad}");
+        bail!("--levels must be non-negative, got {}", number(*bad));
     }
+    unique("--levels", &args.levels, |l| number(*l))?;
     let options = study::noise::Options {
         levels: args.levels,
         rate: args.rate,
@@ -442,16 +495,16 @@ fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
     let setup = args.study.setup("noise")?;
     let result = study::noise::run(&setup, &options)?;
     let files = result.write(&setup)?;
-    Ok(finish(&setup, &files, started))
+    finish(&setup, &files, started)
 }
 
 fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    positive("--rate", args.rate)?;
-    positive("--duration", args.duration)?;
+    control_grid("--rate", args.rate, args.duration)?;
     for &e in &args.parameter_error {
         parameter_error(e)?;
     }
+    unique("--parameter-error", &args.parameter_error, |e| number(*e))?;
     let effects = match args.effects.as_str() {
         "all" => Effect::defaults(),
         list => list
@@ -459,6 +512,7 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
             .map(Effect::parse)
             .collect::<Result<Vec<_>, _>>()?,
     };
+    unique("--effects", &effects, Effect::label)?;
     let options = study::robustness::Options {
         effects,
         parameter_errors: args
@@ -476,19 +530,18 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     let setup = args.study.setup("robustness")?;
     let result = study::robustness::run(&setup, &options)?;
     let files = result.write(&setup)?;
-    Ok(finish(&setup, &files, started))
+    finish(&setup, &files, started)
 }
 
 fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    positive("--min-rate", args.min_rate)?;
-    positive("--duration", args.duration)?;
+    control_grid("--min-rate", args.min_rate, args.duration)?;
     positive("--tolerance", args.tolerance)?;
     if !(args.max_rate > args.min_rate && args.max_rate.is_finite()) {
         bail!(
             "--max-rate must be above --min-rate ({}), got {}",
-            args.min_rate,
-            args.max_rate
+            number(args.min_rate),
+            number(args.max_rate)
         );
     }
     let options = study::sampling::Options {
@@ -502,17 +555,23 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
     };
     let setup = args.study.setup("sampling")?;
     let result = study::sampling::run(&setup, &options)?;
-    for law in &result.laws {
-        println!(
-            "{} {} at K = {}: lowest rate {} Hz",
-            law.controller.equation(),
-            law.controller.name(),
-            law.stiffness.name,
-            law.threshold.describe()
-        );
-    }
     let files = result.write(&setup)?;
-    Ok(finish(&setup, &files, started))
+    emit(
+        &result
+            .laws
+            .iter()
+            .map(|law| {
+                format!(
+                    "{} {} at K = {}: lowest rate {} Hz\n",
+                    law.controller.equation(),
+                    law.controller.name(),
+                    law.stiffness.name,
+                    law.threshold.describe()
+                )
+            })
+            .collect::<String>(),
+    )?;
+    finish(&setup, &files, started)
 }
 
 fn plane(arg: PlaneArg) -> Plane {
@@ -524,79 +583,112 @@ fn plane(arg: PlaneArg) -> Plane {
 
 fn mjcf(args: MjcfArgs) -> anyhow::Result<ExitCode> {
     let description = Description::load(&args.model)?;
+    let mut text = String::new();
     let variants = match args.variant {
         None => Variant::ALL.to_vec(),
         Some(VariantArg::Spong) => vec![Variant::Spong],
         Some(VariantArg::Complete) => vec![Variant::Complete],
     };
     for variant in variants {
-        let text = mjcf::generate(&description, variant);
+        let mjcf = mjcf::generate(&description, variant);
         if args.stdout {
-            print!("{text}");
+            text += &mjcf;
         } else {
             let path = mjcf::path(&description, variant);
-            std::fs::write(&path, text)
-                .with_context(|| format!("cannot write {}", path.display()))?;
-            println!("{}", path.display());
+            study::write(&path, &mjcf)?;
+            text += &format!("{}\n", path.display());
         }
     }
+    emit(&text)?;
     Ok(ExitCode::SUCCESS)
 }
 
 fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
     let format = args.format;
-    let request = args.validate()?;
-    let rows = campaign::execute(&request)?;
-    match format {
+    let mut request = args.validate()?;
+    let bar = progress_bar(&request);
+    request.progress = Progress::new(bar.clone());
+    let rows = campaign::execute(&request);
+    bar.finish_and_clear();
+    let rows = rows?;
+    let text = match format {
         FormatArg::Table => {
-            print!("{}", report::table(&rows));
+            let mut text = report::table(&rows);
             if let Some(path) = &request.csv {
-                println!("time series: {}", path.display());
+                text += &format!("time series: {}\n", path.display());
             }
             if let Some(path) = &request.mcap {
-                println!(
-                    "recording: {} (open it in Foxglove with the layout models/foxglove-layout.json)",
+                text += &format!(
+                    "recording: {} (open it in Foxglove with the layout models/foxglove-layout.json)\n",
                     path.display()
                 );
             }
+            text
         }
-        FormatArg::Json => println!("{}", serde_json::to_string_pretty(&rows)?),
-    }
+        FormatArg::Json => serde_json::to_string_pretty(&rows)? + "\n",
+    };
+    emit(&text)?;
     if let Some(code) = stopped(&request.stop, &format!("{} run(s) reported", rows.len())) {
         return Ok(code);
     }
     // A single run (one law at one stiffness, on one engine or two in lockstep) that
-    // diverged is a failed command; in a campaign a divergence is a result among others.
+    // diverged is a failed command, and so is a campaign whose every run diverged; in
+    // other campaigns a divergence is a result among others.
     let single = request.controllers.len() == 1 && request.stiffness_sets.len() == 1;
     let diverged: Vec<&report::Row> = rows.iter().filter(|r| r.diverged()).collect();
     if single && !diverged.is_empty() {
         for r in diverged {
-            let (at, signal) = (
-                r.diverged_at.unwrap_or(f64::NAN),
-                r.diverged_signal.as_deref().unwrap_or(""),
-            );
-            eprintln!(
-                "flexjoint: the {} run of {} diverged at {at} s ({signal}); its outputs are written",
-                r.engine, r.controller
-            );
+            say(&format!(
+                "flexjoint: the {} run of {} {}; its outputs are written",
+                r.engine,
+                r.controller,
+                r.describe_status()
+            ));
         }
+        return Ok(ExitCode::from(DIVERGED));
+    }
+    if !rows.is_empty() && diverged.len() == rows.len() {
+        say(&format!(
+            "flexjoint: every run diverged ({} runs); their outputs are written",
+            rows.len()
+        ));
         return Ok(ExitCode::from(DIVERGED));
     }
     Ok(ExitCode::SUCCESS)
 }
 
+/// A bar of the control periods the request runs, on stderr when it is a terminal.
+fn progress_bar(request: &Request) -> ProgressBar {
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let bar = ProgressBar::with_draw_target(Some(request.periods_total()), target);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix:>12} [{bar:30}] {percent}% of the control periods, {elapsed} (ETA {eta})",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix("run");
+    bar
+}
+
 impl RunArgs {
     /// The second validation stage: files loaded, names resolved, numbers checked.
     fn validate(self) -> anyhow::Result<Request> {
-        positive("--duration", self.duration)?;
-        positive("--rate", self.rate)?;
+        control_grid("--rate", self.rate, self.duration)?;
         positive("--dt", self.dt)?;
         positive("--rtol", self.rtol)?;
         positive("--atol", self.atol)?;
+        positive("--max-samples", self.max_samples)?;
+        if self.step_budget == 0 {
+            bail!("--step-budget must be at least 1, got 0");
+        }
         parameter_error(self.parameter_error)?;
-        let description = Description::load(&self.model)?;
+        let description = load_model(self.model.as_deref())?;
         let controllers = parse_controllers(&self.controller)?;
-        let stiffness_sets = if self.stiffness.is_empty() {
+        let stiffness_sets: Vec<_> = if self.stiffness.is_empty() {
             description.default_stiffness_sets()
         } else {
             self.stiffness
@@ -604,23 +696,25 @@ impl RunArgs {
                 .map(|s| description.stiffness_set(s))
                 .collect::<Result<_, _>>()?
         };
+        unique("--stiffness", &stiffness_sets, |s| s.name.clone())?;
         let csv = match self.csv {
             None => None,
             Some(_) if controllers.len() != 1 => bail!(
                 "--csv needs a single --controller, got {}",
                 controllers.len()
             ),
-            Some(path) if path.as_os_str().is_empty() => {
+            Some(None) => {
                 let name = format!("{}-{}.csv", description.name, controllers[0].name());
                 Some(output_folder(&self.out)?.join(name))
             }
-            Some(path) => Some(path),
+            Some(Some(path)) => Some(path),
         };
         let effects = self
             .effects
             .iter()
             .map(|e| Effect::parse(e))
             .collect::<Result<Vec<_>, _>>()?;
+        unique("--effect", &effects, |e| e.name().to_string())?;
         let mcap = match (self.mcap, self.no_mcap) {
             (_, true) => None,
             (Some(path), false) => Some(path),
@@ -669,6 +763,7 @@ impl RunArgs {
                     },
                     rtol: self.rtol,
                     atol: self.atol,
+                    max_steps: self.step_budget,
                     ..Integrator::default()
                 },
             },
@@ -677,24 +772,57 @@ impl RunArgs {
             traces: false,
             provenance,
             stop,
+            progress: Progress::default(),
+            max_samples: self.max_samples,
         })
     }
 }
 
-/// Turns SIGINT and SIGTERM into a stop request: the runs end at their next tick, the
-/// outputs are closed, and the command exits with 128 + the signal. A second signal
-/// ends the process at once.
+/// Turns SIGINT and SIGTERM into a stop request: the runs end within a few thousand
+/// integration steps, the outputs are closed, and the command exits with 128 + the
+/// signal. A second signal changes nothing: `timeout` sends one milliseconds after the
+/// first, and it must not cut the closing of the outputs (SIGKILL ends the process at once).
 fn interruption() -> anyhow::Result<Arc<AtomicUsize>> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     let stop = Arc::new(AtomicUsize::new(0));
-    let again = Arc::new(AtomicBool::new(false));
     for signal in [SIGINT, SIGTERM] {
-        signal_hook::flag::register_conditional_shutdown(signal, 128 + signal, again.clone())
-            .and_then(|_| signal_hook::flag::register(signal, again.clone()))
-            .and_then(|_| signal_hook::flag::register_usize(signal, stop.clone(), signal as usize))
+        signal_hook::flag::register_usize(signal, stop.clone(), signal as usize)
             .context("cannot install the signal handlers")?;
     }
     Ok(stop)
+}
+
+/// A control rate and a duration that hold at least one control period: a rate below
+/// 1/duration would simulate a whole period past the duration.
+fn control_grid(option: &str, rate: f64, duration: f64) -> anyhow::Result<()> {
+    positive("--duration", duration)?;
+    positive(option, rate)?;
+    if rate * duration < 1.0 - 1e-9 {
+        bail!(
+            "{option} must be at least 1/--duration = {} Hz (one control period within the run), got {}",
+            number(1.0 / duration),
+            number(rate)
+        );
+    }
+    Ok(())
+}
+
+/// Refuses a list that gives one thing twice (it would run twice on the same topics, or
+/// the last value would win without a word); `key` is how the user wrote it.
+fn unique<T, K: PartialEq + std::fmt::Display>(
+    option: &str,
+    items: &[T],
+    key: impl Fn(&T) -> K,
+) -> anyhow::Result<()> {
+    let keys: Vec<K> = items.iter().map(key).collect();
+    match keys
+        .iter()
+        .enumerate()
+        .find(|(i, k)| keys[..*i].contains(k))
+    {
+        Some((_, twice)) => bail!("{option} gives '{twice}' twice"),
+        None => Ok(()),
+    }
 }
 
 /// A relative error of the controllers' link parameters: above −1, so that the masses
@@ -703,7 +831,10 @@ fn parameter_error(value: f64) -> anyhow::Result<()> {
     if value > -1.0 && value.is_finite() {
         Ok(())
     } else {
-        bail!("--parameter-error must be above -1 (the model's masses stay positive), got {value}")
+        bail!(
+            "--parameter-error must be above -1 (the model's masses stay positive), got {}",
+            number(value)
+        )
     }
 }
 
@@ -711,7 +842,7 @@ fn positive(option: &str, value: f64) -> anyhow::Result<()> {
     if value > 0.0 && value.is_finite() {
         Ok(())
     } else {
-        bail!("{option} must be positive, got {value}")
+        bail!("{option} must be positive, got {}", number(value))
     }
 }
 
@@ -731,7 +862,8 @@ fn parse_controllers(spec: &str) -> anyhow::Result<Vec<ControllerKind>> {
     if spec == "all" {
         return Ok(ControllerKind::ALL.to_vec());
     }
-    spec.split(',')
+    let controllers = spec
+        .split(',')
         .map(|name| {
             ControllerKind::from_name(name.trim()).with_context(|| {
                 let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
@@ -742,7 +874,9 @@ fn parse_controllers(spec: &str) -> anyhow::Result<Vec<ControllerKind>> {
                 )
             })
         })
-        .collect()
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    unique("--controller", &controllers, |c| c.name())?;
+    Ok(controllers)
 }
 
 /// Creates the output folder if needed.

@@ -15,14 +15,14 @@ fn main() -> ExitCode {
             return ExitCode::SUCCESS;
         }
         Err(e) => {
-            eprintln!("flexjoint: {}", one_line(&e.to_string()));
+            cli::say(&format!("flexjoint: {}", one_line(&e.to_string())));
             return ExitCode::from(2);
         }
     };
     match cli::execute(cli) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("flexjoint: {e:#}");
+            cli::say(&format!("flexjoint: {e:#}"));
             ExitCode::FAILURE
         }
     }
