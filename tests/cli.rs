@@ -1,7 +1,7 @@
 //! The real binary: its outputs, and a one-line error with a non-zero exit for every kind
 //! of bad input.
 
-use crate::util::{flexjoint, scratch};
+use crate::util::{error_of, flexjoint, scratch, six_joint_chain};
 
 #[test]
 fn json_rows_carry_the_documented_keys() {
@@ -162,20 +162,6 @@ fn a_campaign_with_a_divergence_reports_it_and_goes_on() {
     assert_eq!(diverged, ["backstepping", "adaptive-backstepping"]);
 }
 
-/// Runs with bad input and returns the one line it printed.
-fn error_of(args: &[&str], code: i32) -> String {
-    let run = flexjoint(args);
-    assert_eq!(
-        run.code, code,
-        "exit code of {args:?}; stderr: {}",
-        run.stderr
-    );
-    assert!(!run.stderr.contains("panicked"), "{}", run.stderr);
-    let lines: Vec<&str> = run.stderr.lines().collect();
-    assert_eq!(lines.len(), 1, "not one line: {}", run.stderr);
-    lines[0].to_string()
-}
-
 #[test]
 fn bad_command_lines_get_one_line_errors() {
     assert_eq!(
@@ -294,26 +280,7 @@ fn bad_study_options_get_one_line_errors() {
 /// is refused before anything runs, not a panic.
 #[test]
 fn the_adaptive_law_refuses_a_chain_it_cannot_parametrise() {
-    let dir = scratch("cli-six-joints");
-    let axes = ["0 0 1", "0 1 0", "0 1 0", "0 0 1", "0 1 0", "0 0 1"];
-    let mut urdf =
-        String::from("<?xml version=\"1.0\"?>\n<robot name=\"six\">\n  <link name=\"base\"/>\n");
-    let mut toml = String::from("name = \"six\"\nurdf = \"six.urdf\"\n");
-    let mut parent = "base".to_string();
-    for (i, axis) in axes.iter().enumerate() {
-        urdf += &format!(
-            "  <joint name=\"j{i}\" type=\"revolute\"><parent link=\"{parent}\"/><child link=\"l{i}\"/>\
-             <origin xyz=\"0 0 0.2\"/><axis xyz=\"{axis}\"/><limit effort=\"10\" velocity=\"10\" lower=\"-3\" upper=\"3\"/></joint>\n\
-             <link name=\"l{i}\"><inertial><origin xyz=\"0.05 0.02 0.1\"/><mass value=\"1\"/>\
-             <inertia ixx=\"0.01\" iyy=\"0.012\" izz=\"0.008\" ixy=\"0\" ixz=\"0\" iyz=\"0\"/></inertial></link>\n"
-        );
-        toml += &format!("[[joints]]\nname = \"j{i}\"\nrotor_inertia = 0.01\nstiffness = 100.0\n");
-        parent = format!("l{i}");
-    }
-    urdf += "</robot>\n";
-    std::fs::write(dir.join("six.urdf"), urdf).unwrap();
-    std::fs::write(dir.join("six.toml"), toml).unwrap();
-    let model = dir.join("six.toml");
+    let model = six_joint_chain(&scratch("cli-six-joints"));
     let message = error_of(
         &[
             "--model",

@@ -415,6 +415,8 @@ fn stop_with(signal: &str, code: i32) {
             "B",
             "--duration",
             "100000",
+            "--max-samples",
+            "1e9",
             "--mcap",
             path.to_str().unwrap(),
         ])
@@ -424,7 +426,9 @@ fn stop_with(signal: &str, code: i32) {
         .spawn()
         .unwrap();
     let start = Instant::now();
-    while std::fs::metadata(&path).map_or(0, |m| m.len()) < 2_000_000 {
+    // Until it is closed, the recording has its partial name (see `flexjoint::output`).
+    let partial = dir.join("stopped.partial.mcap");
+    while std::fs::metadata(&partial).map_or(0, |m| m.len()) < 2_000_000 {
         assert!(
             start.elapsed() < Duration::from_secs(60),
             "the recording does not grow"

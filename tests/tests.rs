@@ -5,6 +5,7 @@ mod util;
 mod adaptive;
 mod cli;
 mod convergence;
+mod defects;
 mod jets;
 mod model;
 #[cfg(feature = "mujoco")]
