@@ -666,7 +666,7 @@ fn progress_bar(request: &Request) -> ProgressBar {
     };
     let bar = ProgressBar::with_draw_target(Some(request.periods_total()), target);
     if let Ok(style) = ProgressStyle::with_template(
-        "{prefix:>12} [{bar:30}] {percent}% of the control periods, {elapsed} (ETA {eta})",
+        "{prefix} [{bar:30}] {percent:>3}% of the control periods, {elapsed}, ETA {eta}",
     ) {
         bar.set_style(style.progress_chars("=> "));
     }

@@ -413,6 +413,17 @@ fn issue14_a_stale_mjcf_is_refused_with_the_command_that_regenerates_it() {
     assert_eq!(flexjoint(&["model", "mjcf", "--model", model]).code, 0);
     let run = flexjoint(&args);
     assert_eq!(run.code, 0, "{}", run.stderr);
+    // A file without the generator's first line cannot be checked: it is refused too.
+    let xml = dir.join("arm2.xml");
+    let text = std::fs::read_to_string(&xml).unwrap();
+    std::fs::write(&xml, text.split_once('\n').unwrap().1).unwrap();
+    assert_eq!(
+        error_of(&args, 1),
+        format!(
+            "flexjoint: {} has no hash line of `flexjoint model mjcf` first: generate it with `flexjoint model mjcf --model {model}` (edits below that line are kept)",
+            xml.display()
+        )
+    );
 }
 
 /// Issue 14, item 11: a hand-edited MJCF whose rotor bodies have other names panicked
@@ -643,6 +654,10 @@ fn issue14_runs_past_the_stated_limits_are_refused_before_they_start() {
     assert_eq!(
         error_of(&["--effect", "delay=10000000000"], 1),
         "flexjoint: effect 'delay': 10000000000 control periods is longer than the run (10000 periods): no torque would reach the plant"
+    );
+    assert_eq!(
+        error_of(&["sampling", "--max-rate", "1e12"], 1),
+        "flexjoint: a run at --max-rate would take 10000000000001 samples, more than --max-samples 10000000: shorten --duration, lower --max-rate or raise --max-samples"
     );
     assert_eq!(
         error_of(&["robustness", "--duration", "1e5"], 1),

@@ -104,6 +104,16 @@ pub enum MjcfError {
         /// The command that writes it.
         command: String,
     },
+    /// The file does not start with the hash line of a generated MJCF.
+    #[error(
+        "{path} has no hash line of `flexjoint model mjcf` first: generate it with `{command}` (edits below that line are kept)"
+    )]
+    NotGenerated {
+        /// The MJCF.
+        path: PathBuf,
+        /// The command that writes it.
+        command: String,
+    },
     /// The file was generated from other sources than the model files as they are.
     #[error(
         "{path} is stale: {model} or {urdf} changed since it was generated; regenerate it with `{command}`"
@@ -155,7 +165,10 @@ pub fn load(d: &Description, variant: Variant) -> Result<(PathBuf, String), Mjcf
         .next()
         .and_then(|l| l.strip_prefix(HASH_PREFIX))
         .and_then(|l| l.strip_suffix(" -->"));
-    if recorded != Some(hash(&model(d, variant)).as_str()) {
+    let Some(recorded) = recorded else {
+        return Err(MjcfError::NotGenerated { path, command });
+    };
+    if recorded != hash(&model(d, variant)) {
         return Err(MjcfError::Stale {
             path,
             model: d.model_path.clone(),

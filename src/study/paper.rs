@@ -123,7 +123,10 @@ fn figure(path: &Path, title: &str, rows: &[&Row]) -> Result<(), StudyError> {
     let mut panels = Vec::new();
     let flexible = rows.iter().filter(|r| r.engine != "rigid");
     for (i, row) in flexible.enumerate() {
-        let Some(trace) = &row.trace else { continue };
+        // A run stopped before its first sample has nothing to draw.
+        let Some(trace) = row.trace.as_ref().filter(|t| !t.t.is_empty()) else {
+            continue;
+        };
         let letter = (b'a' + i as u8) as char;
         let name = format!("({letter}) {} {}", row.equation, row.controller);
         let error: Vec<(f64, f64)> = trace

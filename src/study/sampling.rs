@@ -12,9 +12,9 @@ use std::path::PathBuf;
 use super::{Setup, StudyError, paper_order, write};
 use crate::control::ControllerKind;
 use crate::experiment::{self, ForDof, Mode, Timing, dispatch};
-use crate::report::Row;
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
+use crate::report::{Row, number};
 use crate::robot::description::StiffnessSet;
 
 /// How the study runs.
@@ -129,8 +129,17 @@ pub struct Sampling {
     pub laws: Vec<Law>,
 }
 
-/// Runs the study on the model's stiffness sets.
+/// Runs the study on the model's stiffness sets. A run at the highest rate may take at
+/// most [`Setup::max_samples`] samples.
 pub fn run(setup: &Setup, options: &Options) -> Result<Sampling, StudyError> {
+    let samples = experiment::whole_periods(options.duration, options.max_rate) + 1.0;
+    if samples > setup.max_samples {
+        return Err(StudyError::Options(format!(
+            "a run at --max-rate would take {} samples, more than --max-samples {}: shorten --duration, lower --max-rate or raise --max-samples",
+            number(samples),
+            number(setup.max_samples)
+        )));
+    }
     dispatch(setup.description.dof(), Study { setup, options })
 }
 
