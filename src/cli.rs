@@ -451,7 +451,9 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     let adaptation = adaptation?;
     files.extend(adaptation.write(&setup)?);
     if !args.no_mcap {
-        files.push(setup.file("paper.mcap")?);
+        let mcap = setup.file("paper.mcap")?;
+        let layout = flexjoint::log::layout::path(&mcap);
+        files.extend([mcap, layout]);
     }
     let mut text = study::paper::metrics_table(&rows).markdown();
     if let Some(path) = &args.golden {
@@ -619,8 +621,9 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
             }
             if let Some(path) = &request.mcap {
                 text += &format!(
-                    "recording: {} (open it in Foxglove with the layout models/foxglove-layout.json)\n",
-                    path.display()
+                    "recording: {} (open it in Foxglove with the layout {} beside it)\n",
+                    path.display(),
+                    flexjoint::log::layout::path(path).display()
                 );
             }
             text

@@ -7,6 +7,7 @@ mod cli;
 mod convergence;
 mod defects;
 mod jets;
+mod kernels;
 mod model;
 #[cfg(feature = "mujoco")]
 mod mujoco;

@@ -363,7 +363,7 @@ pub const BUILTIN_MODEL: &str = include_str!("../../models/arm2.toml");
 pub const BUILTIN_URDF: &str = include_str!("../../models/arm2.urdf");
 
 /// The largest chain the harness is compiled for (see `experiment::dispatch`).
-pub const MAX_DOF: usize = 6;
+pub const MAX_DOF: usize = 7;
 
 impl Description {
     /// Loads a model TOML and the URDF it names (relative to the TOML's folder).
@@ -580,10 +580,10 @@ impl Description {
         }
         check_stiffness("stiffness", stiffness, N)?;
         Ok(FlexibleJointRobot {
-            chain: Chain {
-                links: std::array::from_fn(|i| self.links[i].clone()),
-                gravity: plane.gravity(),
-            },
+            chain: Chain::new(
+                std::array::from_fn(|i| self.links[i].clone()),
+                plane.gravity(),
+            ),
             rotor_inertia: SVector::from_column_slice(&self.rotor_inertia),
             stiffness: SVector::from_column_slice(stiffness),
         })
