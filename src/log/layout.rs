@@ -86,7 +86,7 @@ pub fn path(mcap: &Path) -> PathBuf {
 pub fn write(mcap: &Path, runs: &[Run]) -> Result<PathBuf, RecordError> {
     let path = path(mcap);
     let text = serde_json::to_string_pretty(&layout(runs)).expect("a layout serialises");
-    std::fs::write(&path, text + "\n").map_err(|cause| RecordError::Write {
+    crate::output::write(&path, (text + "\n").as_bytes()).map_err(|cause| RecordError::Write {
         path: path.clone(),
         cause,
     })?;
