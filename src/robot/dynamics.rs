@@ -93,7 +93,7 @@ impl Body {
     }
 
     /// R v: a vector of link i's frame in its parent's.
-    fn to_parent<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
+    fn in_parent<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
         let turned = self.turn(s, c, v);
         match &self.origin {
             Some(e) => apply(e, &turned),
@@ -102,7 +102,7 @@ impl Body {
     }
 
     /// Rᵀ v: a vector of the parent's frame in link i's.
-    fn from_parent<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
+    fn in_link<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
         match &self.origin {
             Some(e) => self.turn(-s, c, &apply(&e.transpose(), v)),
             None => self.turn(-s, c, v),
@@ -215,12 +215,11 @@ impl<const N: usize> Chain<N> {
             } else {
                 alpha + cross_const(&domega, t) + cross3(&omega, &cross_const(&omega, t))
             };
-            let parent = b.from_parent(sin, cos, &omega);
+            let parent = b.in_link(sin, cos, &omega);
             let spin = scale(&b.axis, v[i]);
             omega = parent + spin;
-            domega =
-                b.from_parent(sin, cos, &domega) + scale(&b.axis, a[i]) + cross3(&parent, &spin);
-            alpha = b.from_parent(sin, cos, &origin);
+            domega = b.in_link(sin, cos, &domega) + scale(&b.axis, a[i]) + cross3(&parent, &spin);
+            alpha = b.in_link(sin, cos, &origin);
             let h = &b.first_moment;
             let omega_h = cross_const(&omega, h);
             force[i] = alpha * T::from(b.mass) + cross_const(&domega, h) + cross3(&omega, &omega_h);
@@ -234,8 +233,8 @@ impl<const N: usize> Chain<N> {
             tau[i] = dot_const(&bodies[i].axis, &moment[i]);
             if i > 0 {
                 let (b, sin, cos) = (&bodies[i], pose.sin[i], pose.cos[i]);
-                let f = b.to_parent(sin, cos, &force[i]);
-                let n = b.to_parent(sin, cos, &moment[i])
+                let f = b.in_parent(sin, cos, &force[i]);
+                let n = b.in_parent(sin, cos, &moment[i])
                     + cross_const(&f, &b.translation) * T::from(-1.0);
                 force[i - 1] += f;
                 moment[i - 1] += n;
@@ -291,14 +290,14 @@ impl<const N: usize> Chain<N> {
             inertia[i] += b.inertia.map(T::from);
             if i > 0 {
                 let (sin, cos, t) = (pose.sin[i], pose.cos[i], &b.translation);
-                let (m, h) = (mass[i], b.to_parent(sin, cos, &moment[i]));
+                let (m, h) = (mass[i], b.in_parent(sin, cos, &moment[i]));
                 // R I Rᵀ: R applied to the columns of I, then to the rows of the result
                 // (I is symmetric).
                 let ri = Matrix3::from_columns(&std::array::from_fn::<_, 3, _>(|l| {
-                    b.to_parent(sin, cos, &inertia[i].column(l).into_owned())
+                    b.in_parent(sin, cos, &inertia[i].column(l).into_owned())
                 }));
                 let rir = Matrix3::from_columns(&std::array::from_fn::<_, 3, _>(|k| {
-                    b.to_parent(sin, cos, &ri.row(k).transpose())
+                    b.in_parent(sin, cos, &ri.row(k).transpose())
                 }));
                 let hp = dot_const(t, &h) * T::from(2.0);
                 let tt = t.norm_squared();
@@ -319,8 +318,8 @@ impl<const N: usize> Chain<N> {
             d[(i, i)] = dot_const(axis, &n);
             for j in (0..i).rev() {
                 let (b, sin, cos) = (&bodies[j + 1], pose.sin[j + 1], pose.cos[j + 1]);
-                f = b.to_parent(sin, cos, &f);
-                n = b.to_parent(sin, cos, &n) + cross_const(&f, &b.translation) * T::from(-1.0);
+                f = b.in_parent(sin, cos, &f);
+                n = b.in_parent(sin, cos, &n) + cross_const(&f, &b.translation) * T::from(-1.0);
                 let dji = dot_const(&bodies[j].axis, &n);
                 d[(j, i)] = dji;
                 d[(i, j)] = dji;
@@ -340,7 +339,7 @@ impl<const N: usize> Chain<N> {
         let mut v = T::zero();
         for (i, b) in self.bodies().iter().enumerate() {
             height += dot_const(&b.translation, &g);
-            g = b.from_parent(pose.sin[i], pose.cos[i], &g);
+            g = b.in_link(pose.sin[i], pose.cos[i], &g);
             v -= height * b.mass + dot_const(&b.first_moment, &g);
         }
         v
