@@ -24,7 +24,7 @@
 //! docs are the paper's.
 //!
 //! The number of joints `N` is a const generic, so that the inner loops run on stack
-//! vectors; [`experiment::dispatch`] picks it from a loaded description (1 to 6 joints).
+//! vectors; [`experiment::dispatch`] picks it from a loaded description (1 to 7 joints).
 #![warn(missing_docs)]
 
 pub mod control;
