@@ -86,13 +86,18 @@ fn check_terms<const N: usize>(robot: &FlexibleJointRobot<N>, mj: &MujocoEngine<
 }
 
 fn check_equivalence<const N: usize>(name: &str) {
-    let d = description(name);
+    check_description::<N>(name, &description(name), 1e-11);
+}
+
+/// M, bias and passive forces to 1e-10, and one RK4 step to `tolerance`, at random
+/// states of every stiffness set and plane.
+fn check_description<const N: usize>(name: &str, d: &Description, tolerance: f64) {
     let mut rng = ChaCha8Rng::seed_from_u64(317);
     for set in d.default_stiffness_sets() {
         for plane in [Plane::Horizontal, Plane::Vertical] {
             let robot = d.robot::<N>(plane, &set.stiffness).unwrap();
             let mut mj = engine::<N>(
-                &d,
+                d,
                 Variant::Spong,
                 plane,
                 &set.stiffness,
@@ -108,7 +113,7 @@ fn check_equivalence<const N: usize>(name: &str) {
                 let expected = rk4_step(&robot, &x, &u, 1e-3);
                 let difference = mj.state().max_difference(&expected);
                 assert!(
-                    difference <= 1e-11,
+                    difference <= tolerance,
                     "{name}, K = {:?}: one RK4 step differs by {difference:e}",
                     set.stiffness
                 );
@@ -125,6 +130,20 @@ fn the_spong_mjcf_of_the_planar_arm_is_the_analytic_model() {
 #[test]
 fn the_spong_mjcf_of_the_spatial_chain_is_the_analytic_model() {
     check_equivalence::<3>("arm3.toml");
+}
+
+#[test]
+fn the_spong_mjcf_of_a_7_joint_chain_is_the_analytic_model() {
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("mujoco-chain7");
+    let d = Description::load(&crate::util::chain::write_chain(&dir, 7)).unwrap();
+    std::fs::write(
+        mjcf::path(&d, Variant::Spong),
+        mjcf::generate(&d, Variant::Spong),
+    )
+    .unwrap();
+    // 14 dofs with K up to 1800 N·m/rad: MuJoCo's factorisation and the CRBA + LDLᵀ
+    // round differently over more terms than on 2 or 3 joints (1.1e-11 seen).
+    check_description::<7>("chain7", &d, 3e-11);
 }
 
 #[test]

@@ -25,8 +25,9 @@ use crate::scalar::Real;
 /// 4 products per rotated vector instead of 9), or about any unit axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Axis {
-    /// About ±e_k (k = 0, 1, 2), the sign folded into the angle.
-    Aligned(usize, f64),
+    /// About ±e_k: the plane (i, j) = (k + 1, k + 2) mod 3 turns, the sign folded into
+    /// the angle.
+    Aligned(usize, usize, f64),
     /// About a unit axis a: Rot(a, q) v = c v + s a × v + (1 − c)(a·v) a.
     Unaligned(Vector3<f64>),
 }
@@ -61,7 +62,7 @@ impl Body {
         Body {
             origin: (link.origin_rotation != Matrix3::identity()).then_some(link.origin_rotation),
             turn: match aligned {
-                Some(k) => Axis::Aligned(k, a[k]),
+                Some(k) => Axis::Aligned((k + 1) % 3, (k + 2) % 3, a[k]),
                 None => Axis::Unaligned(a),
             },
             translation: link.origin_translation,
@@ -76,9 +77,8 @@ impl Body {
     /// Rot(a, q) v from (s, c) = (sin q, cos q); Rot(a, q)ᵀ v with (−s, c).
     fn turn<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
         match self.turn {
-            Axis::Aligned(k, sign) => {
+            Axis::Aligned(i, j, sign) => {
                 let s = s * sign;
-                let (i, j) = ((k + 1) % 3, (k + 2) % 3);
                 let mut out = *v;
                 out[i] = c * v[i] - s * v[j];
                 out[j] = s * v[i] + c * v[j];
