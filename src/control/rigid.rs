@@ -80,11 +80,11 @@ impl<const N: usize> RigidPart<N> {
         reference: &Jet<N>,
         x: &State<N>,
     ) -> RigidPart<N> {
-        let LinkMotion { a1, j1, d, pose } = robot.link_motion(x);
+        let LinkMotion { a1, j1, d } = robot.link_motion(x);
         let q1 = time_jet(&x.q1, &x.dq1, &a1);
         let terms = slotine_li(
             &robot.chain,
-            &pose.along2(&x.dq1, &a1),
+            &robot.chain.pose(&q1),
             gains,
             &time_jet(&x.dq1, &a1, &j1),
             [

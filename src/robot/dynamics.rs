@@ -2,9 +2,8 @@
 //! scalar (Featherstone, *Rigid Body Dynamics Algorithms*, 2008; Luh, Walker & Paul 1980),
 //! in the vector form with every quantity in its own link's frame:
 //!
-//! - forward kinematics: sin q_i and cos q_i, from which the rotation R_i(q_i) of each
-//!   link frame in its parent's is applied, once per evaluation ([`Pose`]), shared by
-//!   every pass below;
+//! - forward kinematics: the rotation R_i(q_i) of each link frame in its parent's, once
+//!   per evaluation ([`Pose`]), shared by every pass below;
 //! - the recursive Newton–Euler algorithm (RNEA): τ = D(q) a + C(q, v) v + g(q);
 //! - the Slotine–Li term D(q) a + C(q, v) w + g(q) with the Christoffel-consistent C, by
 //!   polarisation of the RNEA's quadratic part (see [`Chain::slotine_li_torque`]);
@@ -16,32 +15,20 @@
 //! Jacobian-based D(q) and ∂D/∂q of [`super::chain`] remain as the test oracle.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
-use num_dual::{Dual2_64, Dual64};
 
 use super::chain::{Chain, Link, cross3};
 use crate::scalar::Real;
 
-/// How the joint turns its link: about a coordinate axis (as most URDF joints do, with
-/// 4 products per rotated vector instead of 9), or about any unit axis.
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Axis {
-    /// About ±e_k: the plane (i, j) = (k + 1, k + 2) mod 3 turns, the sign folded into
-    /// the angle.
-    Aligned(usize, usize, f64),
-    /// About a unit axis a: Rot(a, q) v = c v + s a × v + (1 − c)(a·v) a.
-    Unaligned(Vector3<f64>),
-}
-
 /// The constants of link i that the recursions read, precomputed from its [`Link`].
 ///
-/// The rotation of link i's frame in its parent's is R(q) = E Rot(a, q), E the joint
-/// origin's rotation; the recursions apply it to vectors without forming it, from
-/// (sin q, cos q) (Featherstone's joint models, Pinocchio's aligned revolute joints).
+/// The rotation of link i's frame in its parent's is R(q) = E Rot(a, q)
+/// = cos q (E − E a aᵀ) + sin q E [a]× + E a aᵀ (Rodrigues, with the joint origin's
+/// rotation E folded in), so that one evaluation costs two products per entry.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Body {
-    /// E, or `None` when it is the identity.
-    origin: Option<Matrix3<f64>>,
-    turn: Axis,
+    cos: Matrix3<f64>,
+    sin: Matrix3<f64>,
+    fixed: Matrix3<f64>,
     /// Position of the joint frame in the parent frame, m.
     translation: Vector3<f64>,
     /// Unit joint axis, the same in the joint frame and in the link frame.
@@ -57,14 +44,14 @@ impl Body {
     /// The constants of `link`.
     pub fn new(link: &Link) -> Body {
         let a = link.axis.normalize();
-        let aligned = (0..3).find(|&k| a[k].abs() == 1.0);
+        let e = link.origin_rotation;
+        let cross = Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0);
+        let fixed = e * a * a.transpose();
         let c = link.com;
         Body {
-            origin: (link.origin_rotation != Matrix3::identity()).then_some(link.origin_rotation),
-            turn: match aligned {
-                Some(k) => Axis::Aligned((k + 1) % 3, (k + 2) % 3, a[k]),
-                None => Axis::Unaligned(a),
-            },
+            cos: e - fixed,
+            sin: e * cross,
+            fixed,
             translation: link.origin_translation,
             axis: a,
             mass: link.mass,
@@ -74,72 +61,27 @@ impl Body {
         }
     }
 
-    /// Rot(a, q) v from (s, c) = (sin q, cos q); Rot(a, q)ᵀ v with (−s, c).
-    fn turn<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
-        match self.turn {
-            Axis::Aligned(i, j, sign) => {
-                let s = s * sign;
-                let mut out = *v;
-                out[i] = c * v[i] - s * v[j];
-                out[j] = s * v[i] + c * v[j];
-                out
-            }
-            Axis::Unaligned(a) => {
-                let along = dot_const(&a, v) * (T::one() - c);
-                let across = cross_const(v, &a);
-                Vector3::from_fn(|i, _| c * v[i] - s * across[i] + along * a[i])
-            }
-        }
-    }
-
-    /// R v: a vector of link i's frame in its parent's.
-    fn in_parent<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
-        let turned = self.turn(s, c, v);
-        match &self.origin {
-            Some(e) => apply(e, &turned),
-            None => turned,
-        }
-    }
-
-    /// Rᵀ v: a vector of the parent's frame in link i's.
-    fn in_link<T: Real>(&self, s: T, c: T, v: &Vector3<T>) -> Vector3<T> {
-        match &self.origin {
-            Some(e) => self.turn(-s, c, &apply(&e.transpose(), v)),
-            None => self.turn(-s, c, v),
-        }
+    fn rotation<T: Real>(&self, q: T) -> Matrix3<T> {
+        let (s, c) = q.sin_cos();
+        Matrix3::from_fn(|i, j| c * self.cos[(i, j)] + s * self.sin[(i, j)] + self.fixed[(i, j)])
     }
 }
 
-/// The forward kinematics every recursion shares: (sin q_i, cos q_i) of each joint, from
-/// which the rotation R_i(q_i) of link i's frame in its parent's is applied.
+/// The forward kinematics every recursion shares: R_i(q_i), the orientation of link i's
+/// frame in its parent's (the base's for i = 1).
 #[derive(Clone, Copy, Debug)]
 pub struct Pose<T: Real, const N: usize> {
-    sin: [T; N],
-    cos: [T; N],
+    rotation: [Matrix3<T>; N],
 }
 
-impl<const N: usize> Pose<f64, N> {
-    /// The pose along q(t) with q̇ = `dq`, as first-order jets: sin(q + ε q̇) = s + ε c q̇.
-    pub fn along(&self, dq: &SVector<f64, N>) -> Pose<Dual64, N> {
-        Pose {
-            sin: std::array::from_fn(|i| Dual64::new(self.sin[i], self.cos[i] * dq[i])),
-            cos: std::array::from_fn(|i| Dual64::new(self.cos[i], -self.sin[i] * dq[i])),
-        }
-    }
+/// R v for a matrix and a vector of any scalar.
+fn rotate<T: Real>(r: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::from_fn(|i, _| r[(i, 0)] * v.x + r[(i, 1)] * v.y + r[(i, 2)] * v.z)
+}
 
-    /// The pose along q(t) with q̇ = `dq`, q̈ = `ddq`, as second-order jets (value, d/dt,
-    /// d²/dt²): d²/dt² sin q = c q̈ − s q̇², d²/dt² cos q = −s q̈ − c q̇².
-    pub fn along2(&self, dq: &SVector<f64, N>, ddq: &SVector<f64, N>) -> Pose<Dual2_64, N> {
-        let (s, c) = (&self.sin, &self.cos);
-        Pose {
-            sin: std::array::from_fn(|i| {
-                Dual2_64::new(s[i], c[i] * dq[i], c[i] * ddq[i] - s[i] * dq[i] * dq[i])
-            }),
-            cos: std::array::from_fn(|i| {
-                Dual2_64::new(c[i], -s[i] * dq[i], -s[i] * ddq[i] - c[i] * dq[i] * dq[i])
-            }),
-        }
-    }
+/// Rᵀ v.
+fn rotate_back<T: Real>(r: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
+    Vector3::from_fn(|j, _| r[(0, j)] * v.x + r[(1, j)] * v.y + r[(2, j)] * v.z)
 }
 
 /// A v for a constant matrix.
@@ -171,12 +113,10 @@ fn lift3<T: Real>(v: &Vector3<f64>) -> Vector3<T> {
 }
 
 impl<const N: usize> Chain<N> {
-    /// Forward kinematics: the joints' sines and cosines at q.
+    /// Forward kinematics: the link rotations at q.
     pub fn pose<T: Real>(&self, q: &SVector<T, N>) -> Pose<T, N> {
-        let sin_cos: [(T, T); N] = std::array::from_fn(|i| q[i].sin_cos());
         Pose {
-            sin: sin_cos.map(|(s, _)| s),
-            cos: sin_cos.map(|(_, c)| c),
+            rotation: std::array::from_fn(|i| self.bodies()[i].rotation(q[i])),
         }
     }
 
@@ -208,18 +148,18 @@ impl<const N: usize> Chain<N> {
         let mut moment = [Vector3::<T>::zeros(); N];
         for i in 0..N {
             let b = &bodies[i];
-            let (sin, cos) = (pose.sin[i], pose.cos[i]);
+            let r = &pose.rotation[i];
             let t = &b.translation;
             let origin = if i == 0 {
                 alpha
             } else {
                 alpha + cross_const(&domega, t) + cross3(&omega, &cross_const(&omega, t))
             };
-            let parent = b.in_link(sin, cos, &omega);
+            let parent = rotate_back(r, &omega);
             let spin = scale(&b.axis, v[i]);
             omega = parent + spin;
-            domega = b.in_link(sin, cos, &domega) + scale(&b.axis, a[i]) + cross3(&parent, &spin);
-            alpha = b.in_link(sin, cos, &origin);
+            domega = rotate_back(r, &domega) + scale(&b.axis, a[i]) + cross3(&parent, &spin);
+            alpha = rotate_back(r, &origin);
             let h = &b.first_moment;
             let omega_h = cross_const(&omega, h);
             force[i] = alpha * T::from(b.mass) + cross_const(&domega, h) + cross3(&omega, &omega_h);
@@ -232,10 +172,10 @@ impl<const N: usize> Chain<N> {
         for i in (0..N).rev() {
             tau[i] = dot_const(&bodies[i].axis, &moment[i]);
             if i > 0 {
-                let (b, sin, cos) = (&bodies[i], pose.sin[i], pose.cos[i]);
-                let f = b.in_parent(sin, cos, &force[i]);
-                let n = b.in_parent(sin, cos, &moment[i])
-                    + cross_const(&f, &b.translation) * T::from(-1.0);
+                let r = &pose.rotation[i];
+                let f = rotate(r, &force[i]);
+                let n =
+                    rotate(r, &moment[i]) + cross_const(&f, &bodies[i].translation) * T::from(-1.0);
                 force[i - 1] += f;
                 moment[i - 1] += n;
             }
@@ -289,21 +229,20 @@ impl<const N: usize> Chain<N> {
             moment[i] += lift3(&b.first_moment);
             inertia[i] += b.inertia.map(T::from);
             if i > 0 {
-                let (sin, cos, t) = (pose.sin[i], pose.cos[i], &b.translation);
-                let (m, h) = (mass[i], b.in_parent(sin, cos, &moment[i]));
-                // R I Rᵀ: R applied to the columns of I, then to the rows of the result
-                // (I is symmetric).
-                let ri = Matrix3::from_columns(&std::array::from_fn::<_, 3, _>(|l| {
-                    b.in_parent(sin, cos, &inertia[i].column(l).into_owned())
-                }));
-                let rir = Matrix3::from_columns(&std::array::from_fn::<_, 3, _>(|k| {
-                    b.in_parent(sin, cos, &ri.row(k).transpose())
-                }));
+                let (r, t) = (&pose.rotation[i], &b.translation);
+                let (m, h) = (mass[i], rotate(r, &moment[i]));
+                let ri = Matrix3::from_fn(|k, l| {
+                    r[(k, 0)] * inertia[i][(0, l)]
+                        + r[(k, 1)] * inertia[i][(1, l)]
+                        + r[(k, 2)] * inertia[i][(2, l)]
+                });
                 let hp = dot_const(t, &h) * T::from(2.0);
                 let tt = t.norm_squared();
                 let shifted = Matrix3::from_fn(|k, l| {
+                    let rir =
+                        ri[(k, 0)] * r[(l, 0)] + ri[(k, 1)] * r[(l, 1)] + ri[(k, 2)] * r[(l, 2)];
                     let diagonal = if k == l { hp + m * tt } else { T::zero() };
-                    rir[(k, l)] + diagonal - h[l] * t[k] - h[k] * t[l] - m * (t[k] * t[l])
+                    rir + diagonal - h[l] * t[k] - h[k] * t[l] - m * (t[k] * t[l])
                 });
                 mass[i - 1] += m;
                 moment[i - 1] += h + scale(t, m);
@@ -317,9 +256,9 @@ impl<const N: usize> Chain<N> {
             let mut n = apply_generic(&inertia[i], axis);
             d[(i, i)] = dot_const(axis, &n);
             for j in (0..i).rev() {
-                let (b, sin, cos) = (&bodies[j + 1], pose.sin[j + 1], pose.cos[j + 1]);
-                f = b.in_parent(sin, cos, &f);
-                n = b.in_parent(sin, cos, &n) + cross_const(&f, &b.translation) * T::from(-1.0);
+                let (r, t) = (&pose.rotation[j + 1], &bodies[j + 1].translation);
+                f = rotate(r, &f);
+                n = rotate(r, &n) + cross_const(&f, t) * T::from(-1.0);
                 let dji = dot_const(&bodies[j].axis, &n);
                 d[(j, i)] = dji;
                 d[(i, j)] = dji;
@@ -337,9 +276,9 @@ impl<const N: usize> Chain<N> {
         let mut g: Vector3<T> = lift3(&self.gravity());
         let mut height = T::zero();
         let mut v = T::zero();
-        for (i, b) in self.bodies().iter().enumerate() {
+        for (b, r) in self.bodies().iter().zip(&pose.rotation) {
             height += dot_const(&b.translation, &g);
-            g = b.in_link(pose.sin[i], pose.cos[i], &g);
+            g = rotate_back(r, &g);
             v -= height * b.mass + dot_const(&b.first_moment, &g);
         }
         v

@@ -21,7 +21,6 @@ use num_dual::Dual64;
 use crate::scalar::{Ldl, lift, solve_spd};
 pub use chain::{Chain, Frames, InertiaJet, Link};
 pub use description::{Description, ModelError, Plane};
-use dynamics::Pose;
 pub use parameters::{BaseParameters, ParameterError};
 
 /// Plant state x = (q1, q̇1, q2, q̇2): link angles and velocities, motor angles and
@@ -93,8 +92,6 @@ pub struct LinkMotion<const N: usize> {
     pub j1: SVector<f64, N>,
     /// D(q1), kg·m².
     pub d: SMatrix<f64, N, N>,
-    /// The forward kinematics at q1, from which the jets along the flow are seeded.
-    pub pose: Pose<f64, N>,
 }
 
 /// Anything an explicit integrator can advance: ẋ = f(x, u).
@@ -143,9 +140,12 @@ impl<const N: usize> FlexibleJointRobot<N> {
         let ldl = Ldl::new(&d);
         let bias = chain.rnea(&pose, &x.dq1, &SVector::zeros(), true);
         let a1 = ldl.solve(&(self.spring_torque(x) - bias));
+        let along = |v: &SVector<f64, N>, dv: &SVector<f64, N>| {
+            SVector::<Dual64, N>::from_fn(|i, _| Dual64::new(v[i], dv[i]))
+        };
         let rate = chain.rnea(
-            &pose.along(&x.dq1),
-            &SVector::<Dual64, N>::from_fn(|i, _| Dual64::new(x.dq1[i], a1[i])),
+            &chain.pose(&along(&x.q1, &x.dq1)),
+            &along(&x.dq1, &a1),
             &lift(&a1),
             true,
         );
@@ -154,7 +154,6 @@ impl<const N: usize> FlexibleJointRobot<N> {
             a1,
             j1: ldl.solve(&(spring_rate - rate.map(|r| r.eps))),
             d,
-            pose,
         }
     }
 
