@@ -410,17 +410,20 @@ impl Request {
     fn not_started(&self, spec: &RunSpec) -> Vec<Row> {
         self.streams(spec.controller)
             .into_iter()
-            .map(|engine| {
-                Row::new(
-                    spec.controller,
-                    &spec.stiffness,
-                    self.plane,
-                    &self.timing,
-                    self.duration,
-                    Outcome::not_started(engine),
-                )
-            })
+            .map(|engine| self.row(spec, Outcome::not_started(engine)))
             .collect()
+    }
+
+    /// The row of one of `spec`'s streams that ended with `outcome`.
+    fn row(&self, spec: &RunSpec, outcome: Outcome) -> Row {
+        Row::new(
+            spec.controller,
+            &spec.stiffness,
+            self.plane,
+            &self.timing,
+            self.duration,
+            outcome,
+        )
     }
 
     /// Runs one scenario, feeding `recorder`, and returns its rows.
@@ -430,16 +433,7 @@ impl Request {
         scenario: &Scenario<N>,
         recorder: &mut dyn Recorder<N>,
     ) -> Result<Vec<Row>, CampaignError> {
-        let row = |outcome: Outcome| {
-            Row::new(
-                spec.controller,
-                &spec.stiffness,
-                self.plane,
-                &self.timing,
-                self.duration,
-                outcome,
-            )
-        };
+        let row = |outcome: Outcome| self.row(spec, outcome);
         match self.engines {
             Engines::Analytic => Ok(vec![row(run(scenario, recorder)?)]),
             #[cfg(feature = "mujoco")]
