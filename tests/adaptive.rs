@@ -62,10 +62,11 @@ fn settling_time(samples: &[Kept<2>], bound: f64) -> f64 {
         .map_or(0.0, |s| s.t)
 }
 
-/// (a) V̇_BBa = −q̃̇1ᵀB1q̃̇1 − q̃1ᵀΛ1²B1q̃1 − |q̃2|² − |e2|² with the plant's true parameters,
-/// from estimates off by +50 % and −50 % (projection inactive): V_BBa(t) − V_BBa(0) and
-/// the integrated bound agree to integration accuracy, 1e-7 of V_BBa(0). Equality, so
-/// the update-law signs of the scan, (37)–(49), are right.
+/// (a) V̇_BBa = −q̃̇1ᵀB1q̃̇1 − q̃1ᵀΛ1²B1q̃1 − c|q̃2|² − c|e2|² (c = `adaptive_c`) with the
+/// plant's true parameters, from estimates off by +50 % and −50 % (projection
+/// inactive): V_BBa(t) − V_BBa(0) and the integrated bound agree to integration
+/// accuracy, 1e-7 of V_BBa(0). Equality, so the update-law signs of the scan, (37)–(49),
+/// are right.
 #[test]
 fn v_bba_derivative_is_the_stated_bound() {
     for (k, set) in SETS.into_iter().enumerate() {
