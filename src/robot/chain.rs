@@ -50,23 +50,6 @@ impl Link {
         self.origin()
             * UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(self.axis), q)
     }
-
-    /// The joint's rotation as seen from the previous link frame, R_o R(a, q), from
-    /// Rodrigues' formula R(a, q) = I cos q + [a]× sin q + a aᵀ (1 − cos q): three
-    /// constant matrices combined with cos q and sin q, so that no dual-number matrix
-    /// product is needed.
-    fn local_rotation<T: Real>(&self, q: T) -> Matrix3<T> {
-        let (s, c) = q.sin_cos();
-        let a = &self.axis;
-        let cross = Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0);
-        let outer = a * a.transpose();
-        let (r, rs, ra) = (
-            self.origin_rotation,
-            self.origin_rotation * cross,
-            self.origin_rotation * outer,
-        );
-        Matrix3::from_fn(|i, j| c * (r[(i, j)] - ra[(i, j)]) + s * rs[(i, j)] + T::from(ra[(i, j)]))
-    }
 }
 
 /// a · b for 3×3 matrices of any scalar, written out (nalgebra's generic product is not
@@ -76,7 +59,7 @@ fn mul3<T: Real>(a: &Matrix3<T>, b: &Matrix3<T>) -> Matrix3<T> {
 }
 
 /// a · v for a matrix of any scalar and a constant vector.
-fn mul3_const<T: Real>(a: &Matrix3<T>, v: &Vector3<f64>) -> Vector3<T> {
+pub(crate) fn mul3_const<T: Real>(a: &Matrix3<T>, v: &Vector3<f64>) -> Vector3<T> {
     Vector3::from_fn(|i, _| a[(i, 0)] * v.x + a[(i, 1)] * v.y + a[(i, 2)] * v.z)
 }
 
@@ -213,7 +196,7 @@ impl<const N: usize> Chain<N> {
         let mut rotation = Matrix3::<T>::identity();
         let mut position = Vector3::<T>::zeros();
         for (i, link) in self.links.iter().enumerate() {
-            let local = link.local_rotation(q[i]);
+            let local = self.bodies[i].rotation(q[i]);
             if i == 0 {
                 // The base frame is the world frame: skip the products with the identity.
                 position = link.origin_translation.map(T::from);

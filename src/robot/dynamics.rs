@@ -16,7 +16,7 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
-use super::chain::{Chain, Link, cross3};
+use super::chain::{Chain, Link, const_mul3, cross3, mul3_const, mul3_transpose};
 use crate::scalar::Real;
 
 /// The constants of link i that the recursions read, precomputed from its [`Link`].
@@ -61,7 +61,8 @@ impl Body {
         }
     }
 
-    fn rotation<T: Real>(&self, q: T) -> Matrix3<T> {
+    /// R(q), the orientation of the link frame in its parent's.
+    pub(super) fn rotation<T: Real>(&self, q: T) -> Matrix3<T> {
         let (s, c) = q.sin_cos();
         Matrix3::from_fn(|i, j| c * self.cos[(i, j)] + s * self.sin[(i, j)] + self.fixed[(i, j)])
     }
@@ -77,16 +78,6 @@ pub struct Pose<T: Real, const N: usize> {
 /// R v for a matrix and a vector of any scalar.
 fn rotate<T: Real>(r: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
     Vector3::from_fn(|i, _| r[(i, 0)] * v.x + r[(i, 1)] * v.y + r[(i, 2)] * v.z)
-}
-
-/// Rᵀ v.
-fn rotate_back<T: Real>(r: &Matrix3<T>, v: &Vector3<T>) -> Vector3<T> {
-    Vector3::from_fn(|j, _| r[(0, j)] * v.x + r[(1, j)] * v.y + r[(2, j)] * v.z)
-}
-
-/// A v for a constant matrix.
-fn apply<T: Real>(a: &Matrix3<f64>, v: &Vector3<T>) -> Vector3<T> {
-    Vector3::from_fn(|i, _| v.x * a[(i, 0)] + v.y * a[(i, 1)] + v.z * a[(i, 2)])
 }
 
 /// v × c for a constant c.
@@ -155,16 +146,16 @@ impl<const N: usize> Chain<N> {
             } else {
                 alpha + cross_const(&domega, t) + cross3(&omega, &cross_const(&omega, t))
             };
-            let parent = rotate_back(r, &omega);
+            let parent = mul3_transpose(r, &omega);
             let spin = scale(&b.axis, v[i]);
             omega = parent + spin;
-            domega = rotate_back(r, &domega) + scale(&b.axis, a[i]) + cross3(&parent, &spin);
-            alpha = rotate_back(r, &origin);
+            domega = mul3_transpose(r, &domega) + scale(&b.axis, a[i]) + cross3(&parent, &spin);
+            alpha = mul3_transpose(r, &origin);
             let h = &b.first_moment;
             let omega_h = cross_const(&omega, h);
             force[i] = alpha * T::from(b.mass) + cross_const(&domega, h) + cross3(&omega, &omega_h);
-            let i_omega = apply(&b.inertia, &omega);
-            moment[i] = apply(&b.inertia, &domega)
+            let i_omega = const_mul3(&b.inertia, &omega);
+            moment[i] = const_mul3(&b.inertia, &domega)
                 + cross3(&omega, &i_omega)
                 + cross_const(&alpha, h) * T::from(-1.0);
         }
@@ -253,7 +244,7 @@ impl<const N: usize> Chain<N> {
         for i in 0..N {
             let axis = &bodies[i].axis;
             let mut f = cross3(&lift3(axis), &moment[i]);
-            let mut n = apply_generic(&inertia[i], axis);
+            let mut n = mul3_const(&inertia[i], axis);
             d[(i, i)] = dot_const(axis, &n);
             for j in (0..i).rev() {
                 let (r, t) = (&pose.rotation[j + 1], &bodies[j + 1].translation);
@@ -278,14 +269,9 @@ impl<const N: usize> Chain<N> {
         let mut v = T::zero();
         for (b, r) in self.bodies().iter().zip(&pose.rotation) {
             height += dot_const(&b.translation, &g);
-            g = rotate_back(r, &g);
+            g = mul3_transpose(r, &g);
             v -= height * b.mass + dot_const(&b.first_moment, &g);
         }
         v
     }
-}
-
-/// A v for a matrix of any scalar and a constant vector.
-fn apply_generic<T: Real>(a: &Matrix3<T>, v: &Vector3<f64>) -> Vector3<T> {
-    Vector3::from_fn(|i, _| a[(i, 0)] * v.x + a[(i, 1)] * v.y + a[(i, 2)] * v.z)
 }
