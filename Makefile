@@ -18,7 +18,7 @@ else ifeq ($(ARCH),aarch64)
   MUJOCO_SHA256 := 91a70ed9979c383ff1f5c03f25cc2e1280a8254c1a8e558d5dd7f4184f01efc9
 endif
 
-.PHONY: run test mujoco
+.PHONY: run test mujoco slurm-check
 
 run: $(MUJOCO_LIB)
 	cargo run -- --engine mujoco
@@ -27,6 +27,12 @@ test: $(MUJOCO_LIB)
 	cargo test
 
 mujoco: $(MUJOCO_LIB)
+
+# A campaign as a 4-task job array on a real single-node Slurm cluster (slurm-wlm and
+# munge from Debian, installed and started by .ci/slurm-up; needs root), merged and
+# compared with the local run byte for byte.
+slurm-check: $(MUJOCO_LIB)
+	.ci/slurm-check
 
 $(MUJOCO_LIB):
 	@test -n "$(MUJOCO_WHEEL)" || { echo "flexjoint: no pinned MuJoCo $(MUJOCO_VERSION) wheel for $(ARCH); build with --no-default-features"; exit 1; }

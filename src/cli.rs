@@ -15,7 +15,8 @@ use flexjoint::control::ControllerKind;
 use flexjoint::effects::Effect;
 use flexjoint::engine::continuous::{Integrator, Method};
 use flexjoint::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
-use flexjoint::experiment::{Mode, Progress, Stop, Timing};
+use flexjoint::experiment::matrix::Campaign;
+use flexjoint::experiment::{Mode, Progress, Stop, Timing, slurm, store};
 use flexjoint::report::{self, number};
 use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, Plane};
@@ -46,9 +47,65 @@ enum Command {
     Robustness(RobustnessArgs),
     /// Sampled-data control: the lowest zero-order-hold rate at which each law converges.
     Sampling(SamplingArgs),
+    /// Run a campaign file: a matrix of runs with Monte Carlo draws, written as one
+    /// table (Parquet and CSV); resumable, shardable, and on Slurm with --slurm.
+    Campaign(CampaignArgs),
+    /// Gather the shard folders of one campaign into the table an unsharded run writes.
+    Merge(MergeArgs),
     /// Model files derived from a robot description.
     #[command(subcommand)]
     Model(ModelCommand),
+}
+
+#[derive(Debug, Clone, Args)]
+struct CampaignArgs {
+    /// The campaign file (docs/campaigns.md).
+    #[arg(value_name = "FILE.toml")]
+    file: PathBuf,
+    /// Output folder [default: logs/<campaign name>, logs/<name>/shard-<i> with --shard].
+    /// Started again on the same folder, the campaign skips the runs recorded there.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Run only the runs whose index is i mod N.
+    #[arg(long, value_name = "i/N", conflicts_with = "slurm")]
+    shard: Option<String>,
+    /// Write a Slurm job array (one task per shard) and its merge job into DIR instead of
+    /// running.
+    #[arg(long, value_name = "DIR")]
+    slurm: Option<PathBuf>,
+    /// With --slurm: also submit them (sbatch).
+    #[arg(long, requires = "slurm")]
+    submit: bool,
+    /// With --slurm: array tasks (shards).
+    #[arg(long, value_name = "N", default_value_t = 4, requires = "slurm")]
+    tasks: usize,
+    /// With --slurm: CPUs per task.
+    #[arg(long, value_name = "N", default_value_t = 2, requires = "slurm")]
+    cpus_per_task: usize,
+    /// With --slurm: memory per task (Slurm syntax).
+    #[arg(long, value_name = "SIZE", default_value = "2G", requires = "slurm")]
+    mem: String,
+    /// With --slurm: wall-time limit per task (Slurm syntax).
+    #[arg(
+        long,
+        value_name = "TIME",
+        default_value = "2:00:00",
+        requires = "slurm"
+    )]
+    time: String,
+    /// With --slurm: partition [default: the cluster's].
+    #[arg(long, value_name = "NAME", requires = "slurm")]
+    partition: Option<String>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct MergeArgs {
+    /// The shard folders of one campaign.
+    #[arg(value_name = "DIR", required = true)]
+    dirs: Vec<PathBuf>,
+    /// Where to write the merged campaign folder.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -340,6 +397,8 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Noise(args)) => noise(args),
         Some(Command::Robustness(args)) => robustness(args),
         Some(Command::Sampling(args)) => sampling(args),
+        Some(Command::Campaign(args)) => campaign_file(args),
+        Some(Command::Merge(args)) => merge(args),
         Some(Command::Model(ModelCommand::Mjcf(args))) => mjcf(args),
         None => run(cli.run),
     }
@@ -576,6 +635,122 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
+fn campaign_file(args: CampaignArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let campaign = Campaign::load(&args.file)?;
+    if let Some(dir) = &args.slurm {
+        if args.tasks == 0 {
+            bail!("--tasks must be at least 1, got 0");
+        }
+        if args.cpus_per_task == 0 {
+            bail!("--cpus-per-task must be at least 1, got 0");
+        }
+        let resources = slurm::Resources {
+            tasks: args.tasks,
+            cpus_per_task: args.cpus_per_task,
+            memory: args.mem,
+            time: args.time,
+            partition: args.partition,
+        };
+        let scripts = slurm::write(&args.file, &campaign.name, dir, &resources)?;
+        let mut text = format!(
+            "wrote {}\nwrote {}\n",
+            scripts.array.display(),
+            scripts.merge.display()
+        );
+        if args.submit {
+            let (array, merge) = slurm::submit(&scripts)?;
+            text += &format!(
+                "submitted job array {array} ({} tasks) and merge job {merge}; the table will be in {}\n",
+                resources.tasks,
+                scripts.merged.display()
+            );
+        }
+        emit(&text)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let shard = match &args.shard {
+        Some(spec) => store::Shard::parse(spec).map_err(anyhow::Error::msg)?,
+        None => store::Shard::ALL,
+    };
+    let out = match args.out {
+        Some(out) => out,
+        None if shard == store::Shard::ALL => PathBuf::from("logs").join(&campaign.name),
+        None => PathBuf::from("logs")
+            .join(&campaign.name)
+            .join(format!("shard-{}", shard.index)),
+    };
+    let mut execution = store::Execution {
+        out,
+        shard,
+        stop: Stop::new(interruption()?),
+        progress: Progress::default(),
+    };
+    let pending = store::pending(&campaign, &execution)?;
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let periods: f64 = pending
+        .iter()
+        .map(|r| flexjoint::experiment::whole_periods(r.duration, r.rate) + 1.0)
+        .sum();
+    let bar = ProgressBar::with_draw_target(Some(periods as u64), target);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix} [{bar:30}] {percent:>3}% of the control periods, {elapsed}, ETA {eta}",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix(campaign.name.clone());
+    execution.progress = Progress::new(bar.clone());
+    let summary = store::execute(&campaign, &execution);
+    bar.finish_and_clear();
+    let summary = summary?;
+    let mut text = format!(
+        "campaign {}: {} runs, {} recorded before, {} now ({:.1} s)\n",
+        campaign.name,
+        summary.runs,
+        summary.skipped,
+        summary.recorded,
+        started.elapsed().as_secs_f64()
+    );
+    let mut files = summary.tables.clone();
+    if !summary.tables.is_empty() {
+        files.extend(report::campaign::figures(
+            &summary.rows,
+            &execution.out,
+            &campaign.name,
+        )?);
+    }
+    for f in &files {
+        text += &format!("wrote {}\n", f.display());
+    }
+    emit(&text)?;
+    let missing = summary.runs - summary.skipped - summary.recorded;
+    if let Some(code) = stopped(
+        &execution.stop,
+        &format!(
+            "{missing} run(s) not recorded; the same command resumes from {}",
+            execution.out.display()
+        ),
+    ) {
+        return Ok(code);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn merge(args: MergeArgs) -> anyhow::Result<ExitCode> {
+    let files = store::merge(&args.dirs, &args.out)?;
+    emit(
+        &files
+            .iter()
+            .map(|f| format!("wrote {}\n", f.display()))
+            .collect::<String>(),
+    )?;
+    Ok(ExitCode::SUCCESS)
+}
+
 fn plane(arg: PlaneArg) -> Plane {
     match arg {
         PlaneArg::Horizontal => Plane::Horizontal,
@@ -744,6 +919,7 @@ impl RunArgs {
             effects,
             seed: self.seed,
             parameter_error: self.parameter_error,
+            link_errors: Vec::new(),
             controllers,
             stiffness_sets,
             plane: plane(self.plane),

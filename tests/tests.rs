@@ -3,6 +3,7 @@
 mod util;
 
 mod adaptive;
+mod campaigns;
 mod cli;
 mod convergence;
 mod defects;

@@ -69,6 +69,10 @@ pub struct Request {
     /// Relative error of the controllers' link parameters: their model has every link's
     /// mass and inertia times 1 + this (the plant keeps the true ones). 0 = exact.
     pub parameter_error: f64,
+    /// Relative errors of each link's mass and inertia in the controllers' model, on top
+    /// of `parameter_error` (link i is scaled by (1 + parameter_error)(1 + link_errors[i]));
+    /// missing entries are 0. A campaign's Monte Carlo draws set them.
+    pub link_errors: Vec<f64>,
     /// Where to write the time series of each run as CSV (one controller only).
     pub csv: Option<PathBuf>,
     /// Where to write the MCAP recording of the campaign.
@@ -292,7 +296,9 @@ impl Request {
             ReferenceKind::Sinusoid => Reference::paper(),
             ReferenceKind::RestToRest => Reference::rest_to_rest(self.duration / 2.0),
         };
-        let model = plant.with_link_scale(1.0 + self.parameter_error);
+        let model = plant.with_link_scales(&std::array::from_fn(|i| {
+            (1.0 + self.parameter_error) * (1.0 + self.link_errors.get(i).copied().unwrap_or(0.0))
+        }));
         // A law that does not fit the robot says so here, before any run builds it.
         controller
             .fits(&model, &gains)
@@ -482,9 +488,7 @@ impl ForDof for Execute<'_> {
         let request = self.0;
         let specs = request.specs();
         // A law that does not fit the robot says so before any file is opened.
-        for spec in &specs {
-            request.scenario::<N>(spec.controller, &spec.stiffness)?;
-        }
+        Validate(request).call::<N>()?;
         let log = match &request.mcap {
             Some(path) => Some(McapLog::create(
                 path,
@@ -603,6 +607,26 @@ fn csv_path(
         .map(|e| format!(".{}", e.to_string_lossy()))
         .unwrap_or_default();
     path.with_file_name(format!("{stem}-{}{extension}", labels.join("-")))
+}
+
+struct Validate<'a>(&'a Request);
+
+impl ForDof for Validate<'_> {
+    type Output = Result<(), CampaignError>;
+
+    fn call<const N: usize>(self) -> Self::Output {
+        for spec in self.0.specs() {
+            self.0.scenario::<N>(spec.controller, &spec.stiffness)?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks a request as [`execute`] does before it runs anything: the options go
+/// together, the outputs do not collide, and every law fits the robot.
+pub fn validate(request: &Request) -> Result<(), CampaignError> {
+    request.check()?;
+    dispatch(request.description.dof(), Validate(request))
 }
 
 /// Runs every (stiffness set, controller) pair of the request.

@@ -3,9 +3,12 @@
 //! reports how the run ended. A run that diverges is a result, not an error.
 
 pub mod campaign;
+pub mod matrix;
 pub mod metrics;
 pub mod record;
 pub mod runner;
+pub mod slurm;
+pub mod store;
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};

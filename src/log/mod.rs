@@ -5,3 +5,4 @@ pub mod csv;
 pub mod layout;
 pub mod mcap;
 pub mod scene;
+pub mod table;

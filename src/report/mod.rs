@@ -1,5 +1,6 @@
 //! Results as people read them: one row per run, printed as a table or as JSON.
 
+pub mod campaign;
 pub mod figures;
 pub mod tables;
 

@@ -597,7 +597,7 @@ fn read(path: &Path) -> Result<String, ModelError> {
     })
 }
 
-fn toml_error(path: &Path, text: &str, error: &toml::de::Error) -> ModelError {
+pub(crate) fn toml_error(path: &Path, text: &str, error: &toml::de::Error) -> ModelError {
     let offset = error.span().map_or(0, |s| s.start);
     let before = &text[..offset.min(text.len())];
     let line = before.matches('\n').count() + 1;
@@ -615,7 +615,7 @@ fn toml_error(path: &Path, text: &str, error: &toml::de::Error) -> ModelError {
 
 /// Whether a robot name can name files inside a folder: not empty, not starting with
 /// a dot, only letters, digits, '-', '_' and '.'.
-fn is_plain_name(name: &str) -> bool {
+pub(crate) fn is_plain_name(name: &str) -> bool {
     !name.is_empty()
         && !name.starts_with('.')
         && name

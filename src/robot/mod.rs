@@ -182,10 +182,19 @@ impl<const N: usize> FlexibleJointRobot<N> {
     /// The same robot with every link's mass and inertia tensor multiplied by `factor`
     /// (centres of mass, rotors and springs unchanged): a controller's wrong model.
     pub fn with_link_scale(&self, factor: f64) -> FlexibleJointRobot<N> {
+        self.with_link_scales(&[factor; N])
+    }
+
+    /// The same robot with link i's mass and inertia tensor multiplied by `factors[i]`
+    /// (a link's density off by that factor: centre of mass, rotors and springs
+    /// unchanged), the per-link form of [`FlexibleJointRobot::with_link_scale`].
+    pub fn with_link_scales(&self, factors: &[f64; N]) -> FlexibleJointRobot<N> {
+        let mut i = 0;
         FlexibleJointRobot {
             chain: self.chain.map_links(|mut link| {
-                link.mass *= factor;
-                link.inertia *= factor;
+                link.mass *= factors[i];
+                link.inertia *= factors[i];
+                i += 1;
                 link
             }),
             ..self.clone()

@@ -114,6 +114,7 @@ impl Setup {
             effects: Vec::new(),
             seed: 1,
             parameter_error: 0.0,
+            link_errors: Vec::new(),
             csv: None,
             mcap: None,
             traces: false,

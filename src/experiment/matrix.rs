@@ -1,0 +1,927 @@
+//! Campaign files: a run matrix declared in TOML (`flexjoint campaign FILE.toml`),
+//! expanded into runs with stable identities.
+//!
+//! A campaign is the cross product of the lists of its `[matrix]` (models, laws,
+//! stiffness sets, effects with their values, parameter errors, references, modes,
+//! rates, durations, planes), each cell repeated for every seeded Monte Carlo draw of
+//! its `[monte_carlo]` section. Each run is an ordinary [`Request`] of one law at one
+//! stiffness set, so a campaign's runs go through the same checks and the same runner
+//! as `flexjoint run`. `docs/campaigns.md` documents the format field by field.
+//!
+//! A run's identity is a hash of its resolved scenario (the bytes of its model files,
+//! every option, the drawn values) and of the program version: the same run has the
+//! same id in every shard, on every machine, after every restart, which is what makes a
+//! campaign resumable and shardable (see [`super::store`]).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::campaign::{self, CampaignError, Engines, ReferenceKind, Request};
+use super::{Mode, Progress, Stop, Timing};
+use crate::control::ControllerKind;
+use crate::effects::Effect;
+use crate::report::number;
+use crate::robot::description::{MAX_DOF, ModelError, StiffnessSet};
+use crate::robot::{Description, Plane};
+
+/// Everything that can be wrong with a campaign file.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MatrixError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {cause}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the operating system said.
+        cause: std::io::Error,
+    },
+    /// A model of the matrix, or the TOML syntax of the file (same message shape).
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A value of the file that is not valid: `path: key: reason`.
+    #[error("{path}: {key}: {reason}")]
+    Value {
+        /// The campaign file.
+        path: PathBuf,
+        /// The key, as written in the file (`matrix.rate`).
+        key: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A run of the matrix that cannot run (options that do not go together, a law that
+    /// does not fit a robot, outputs that collide): the run is named.
+    #[error("{path}: run {index} ({label}): {cause}")]
+    Run {
+        /// The campaign file.
+        path: PathBuf,
+        /// Position of the run in the campaign.
+        index: usize,
+        /// The run's scenario, in short.
+        label: String,
+        /// Why it cannot run.
+        cause: CampaignError,
+    },
+}
+
+/// A campaign file as written (see `docs/campaigns.md`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File<M> {
+    #[serde(default)]
+    campaign: Header,
+    matrix: M,
+    monte_carlo: Option<MonteCarlo>,
+    #[serde(default)]
+    output: OutputSection,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Header {
+    name: Option<String>,
+    description: Option<String>,
+    engine: Option<String>,
+    seed: Option<u64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Matrix {
+    model: Option<Vec<String>>,
+    controller: Vec<String>,
+    stiffness_set: Option<Vec<String>>,
+    effects: Option<Vec<EffectCell>>,
+    parameter_error: Option<Vec<f64>>,
+    reference: Option<Vec<String>>,
+    mode: Option<Vec<String>>,
+    rate: Option<Vec<f64>>,
+    duration: Option<Vec<f64>>,
+    plane: Option<Vec<String>>,
+}
+
+/// One entry of `matrix.effects`: `"none"`, one effect (`"friction=0.01"`) or several
+/// acting together (`["noise", "delay=2"]`).
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum EffectCell {
+    One(String),
+    Together(Vec<String>),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MonteCarlo {
+    draws: usize,
+    link_error: Option<DistributionSpec>,
+    noise: Option<DistributionSpec>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DistributionSpec {
+    distribution: String,
+    low: Option<f64>,
+    high: Option<f64>,
+    mean: Option<f64>,
+    std: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OutputSection {
+    #[serde(default)]
+    mcap: bool,
+}
+
+/// A distribution the Monte Carlo draws come from.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(tag = "distribution", rename_all = "lowercase")]
+pub enum Distribution {
+    /// Uniform on [low, high].
+    Uniform {
+        /// Lower bound.
+        low: f64,
+        /// Upper bound.
+        high: f64,
+    },
+    /// Normal with this mean and standard deviation.
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation.
+        std: f64,
+    },
+}
+
+impl Distribution {
+    fn sample(&self, rng: &mut ChaCha8Rng) -> f64 {
+        match *self {
+            Distribution::Uniform { low, high } => low + (high - low) * rng.random::<f64>(),
+            Distribution::Normal { mean, std } => {
+                mean + std
+                    * rand_distr::Distribution::<f64>::sample(&rand_distr::StandardNormal, rng)
+            }
+        }
+    }
+}
+
+/// The seeded Monte Carlo part of a campaign.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Draws {
+    /// Draws per cell of the matrix; draw d is the same in every cell (common random
+    /// numbers: the laws are compared on the same perturbed models).
+    pub count: usize,
+    /// Relative error of each link's mass and inertia in the controllers' model, drawn
+    /// independently per link.
+    pub link_error: Option<Distribution>,
+    /// σ of the measurement noise (the `noise` effect), rad.
+    pub noise: Option<Distribution>,
+}
+
+/// What one Monte Carlo draw gave.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Drawn {
+    /// The draw, 0-based.
+    pub index: usize,
+    /// Per-link relative errors of the controllers' link parameters (one per joint).
+    pub link_errors: Vec<f64>,
+    /// σ of the measurement noise, rad.
+    pub noise: Option<f64>,
+}
+
+/// One cross product of a campaign (a `[matrix]` or `[[matrix]]` table).
+#[derive(Clone, Debug)]
+pub struct Block {
+    /// The robots: indices into [`Campaign::models`].
+    pub models: Vec<usize>,
+    /// The laws.
+    pub controllers: Vec<ControllerKind>,
+    /// Stiffness sets as written (names or K lists), resolved per model.
+    pub stiffness_sets: Option<Vec<String>>,
+    /// Each entry a set of effects acting together (empty: none).
+    pub effects: Vec<Vec<Effect>>,
+    /// Relative errors of the controllers' link parameters.
+    pub parameter_errors: Vec<f64>,
+    /// Desired trajectories.
+    pub references: Vec<ReferenceKind>,
+    /// Sampled or continuous.
+    pub modes: Vec<Mode>,
+    /// Control rates, Hz.
+    pub rates: Vec<f64>,
+    /// Durations, s.
+    pub durations: Vec<f64>,
+    /// Planes of motion.
+    pub planes: Vec<Plane>,
+}
+
+/// A campaign file, loaded and checked.
+#[derive(Clone, Debug)]
+pub struct Campaign {
+    /// The file.
+    pub path: PathBuf,
+    /// Its name (`campaign.name`, else the file's stem): names the output files.
+    pub name: String,
+    /// What it is for, in a sentence.
+    pub description: String,
+    /// The simulators of every run.
+    pub engines: Engines,
+    /// Base seed: the Monte Carlo draws and the noise seeds derive from it.
+    pub seed: u64,
+    /// The robots, loaded once each.
+    pub models: Vec<Description>,
+    /// The cross products, run one after the other.
+    pub blocks: Vec<Block>,
+    /// The Monte Carlo draws, if any.
+    pub draws: Option<Draws>,
+    /// Write one MCAP recording per run.
+    pub mcap: bool,
+}
+
+/// One run of a campaign, fully resolved: what its id hashes and its row's scenario
+/// columns show.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunSpec {
+    /// Position in the campaign (the table's order); not part of the id, so that a run
+    /// keeps its id when the campaign grows around it.
+    #[serde(skip)]
+    pub index: usize,
+    /// The robot's name.
+    pub model: String,
+    /// Index of the robot in [`Campaign::models`].
+    #[serde(skip)]
+    pub model_index: usize,
+    /// sha256 of the robot's TOML and URDF texts.
+    pub model_hash: String,
+    /// The law.
+    pub controller: ControllerKind,
+    /// The stiffness set.
+    pub stiffness_set: String,
+    /// Its K_i, N·m/rad.
+    pub stiffness: Vec<f64>,
+    /// The effects, as `--effect` writes them.
+    pub effects: Vec<String>,
+    /// Relative error of the controllers' link parameters.
+    pub parameter_error: f64,
+    /// The desired trajectory.
+    pub reference: &'static str,
+    /// Sampled or continuous.
+    pub mode: Mode,
+    /// Control rate, Hz.
+    pub rate: f64,
+    /// Duration, s.
+    pub duration: f64,
+    /// Plane of motion.
+    pub plane: &'static str,
+    /// The simulators.
+    pub engine: &'static str,
+    /// Seed of the run's measurement noise.
+    pub seed: u64,
+    /// The Monte Carlo draw, if any.
+    pub draw: Option<Drawn>,
+}
+
+/// The version that enters every run id: results of another version are other results.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+impl RunSpec {
+    /// The run's stable id: the first 16 hex digits of the sha256 of its resolved
+    /// scenario (canonical JSON) and of [`VERSION`].
+    pub fn id(&self) -> String {
+        let json = serde_json::to_string(&(VERSION, self)).expect("a run spec serialises");
+        hex(&Sha256::digest(json.as_bytes()))[..16].to_string()
+    }
+
+    /// The run in a few words, for messages.
+    pub fn label(&self) -> String {
+        let mut label = format!(
+            "{} {} at {}",
+            self.model,
+            self.controller.name(),
+            self.stiffness_set
+        );
+        if !self.effects.is_empty() {
+            label += &format!(" with {}", self.effects.join(" "));
+        }
+        if let Some(d) = &self.draw {
+            label += &format!(", draw {}", d.index);
+        }
+        label
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn value_error(path: &Path, key: &str, reason: impl Into<String>) -> MatrixError {
+    MatrixError::Value {
+        path: path.to_path_buf(),
+        key: key.into(),
+        reason: reason.into(),
+    }
+}
+
+/// Refuses an empty list or one that gives one thing twice.
+fn distinct<T, K: PartialEq + std::fmt::Display>(
+    path: &Path,
+    key: &str,
+    items: &[T],
+    name: impl Fn(&T) -> K,
+) -> Result<(), MatrixError> {
+    if items.is_empty() {
+        return Err(value_error(
+            path,
+            key,
+            "the list is empty: no run would run",
+        ));
+    }
+    let names: Vec<K> = items.iter().map(name).collect();
+    match names
+        .iter()
+        .enumerate()
+        .find(|(i, k)| names[..*i].contains(k))
+    {
+        Some((_, twice)) => Err(value_error(path, key, format!("gives '{twice}' twice"))),
+        None => Ok(()),
+    }
+}
+
+fn finite_positive(path: &Path, key: &str, values: &[f64]) -> Result<(), MatrixError> {
+    match values.iter().find(|v| !(**v > 0.0 && v.is_finite())) {
+        Some(v) => Err(value_error(
+            path,
+            key,
+            format!("must be positive, got {}", number(*v)),
+        )),
+        None => Ok(()),
+    }
+}
+
+impl Campaign {
+    /// Reads and checks a campaign file; model paths are relative to its folder (`builtin`
+    /// is the built-in arm2).
+    pub fn load(path: &Path) -> Result<Campaign, MatrixError> {
+        let text = std::fs::read_to_string(path).map_err(|cause| MatrixError::Read {
+            path: path.to_path_buf(),
+            cause,
+        })?;
+        // `[matrix]` is one cross product, `[[matrix]]` several run one after the other;
+        // each shape is parsed as itself, so that errors keep their place in the file.
+        let located = |e: toml::de::Error| crate::robot::description::toml_error(path, &text, &e);
+        let many = toml::from_str::<toml::Table>(&text)
+            .map_err(located)?
+            .get("matrix")
+            .is_some_and(toml::Value::is_array);
+        let file: File<Vec<Matrix>> = if many {
+            toml::from_str(&text).map_err(located)?
+        } else {
+            let one: File<Matrix> = toml::from_str(&text).map_err(located)?;
+            File {
+                campaign: one.campaign,
+                matrix: vec![one.matrix],
+                monte_carlo: one.monte_carlo,
+                output: one.output,
+            }
+        };
+        let name = match file.campaign.name {
+            Some(n) => n,
+            None => path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+        };
+        if !crate::robot::description::is_plain_name(&name) {
+            return Err(value_error(
+                path,
+                "campaign.name",
+                format!("'{name}' is not a plain file name (letters, digits, '-', '_', '.')"),
+            ));
+        }
+        let engines = match file.campaign.engine.as_deref().unwrap_or("analytic") {
+            "analytic" => Engines::Analytic,
+            "mujoco" => Engines::Mujoco,
+            "both" => Engines::Both,
+            other => {
+                return Err(value_error(
+                    path,
+                    "campaign.engine",
+                    format!("unknown engine '{other}' (expected analytic, mujoco or both)"),
+                ));
+            }
+        };
+        let blocks = file.matrix;
+        if blocks.is_empty() {
+            return Err(value_error(
+                path,
+                "matrix",
+                "no [[matrix]] table: no run would run",
+            ));
+        }
+        let mut loaded = Vec::new();
+        let blocks = blocks
+            .into_iter()
+            .map(|m| parse_block(path, m, &mut loaded))
+            .collect::<Result<Vec<_>, _>>()?;
+        let draws = match file.monte_carlo {
+            None => None,
+            Some(mc) => {
+                if mc.draws == 0 {
+                    return Err(value_error(
+                        path,
+                        "monte_carlo.draws",
+                        "must be at least 1, got 0",
+                    ));
+                }
+                let link_error = mc
+                    .link_error
+                    .map(|d| distribution(path, "monte_carlo.link_error", d))
+                    .transpose()?;
+                if let Some(Distribution::Uniform { low, .. }) = link_error
+                    && low <= -1.0
+                {
+                    return Err(value_error(
+                        path,
+                        "monte_carlo.link_error",
+                        format!(
+                            "low must be above -1 (the model's masses stay positive), got {}",
+                            number(low)
+                        ),
+                    ));
+                }
+                let noise = mc
+                    .noise
+                    .map(|d| distribution(path, "monte_carlo.noise", d))
+                    .transpose()?;
+                if noise.is_some()
+                    && blocks
+                        .iter()
+                        .flat_map(|b| b.effects.iter().flatten())
+                        .any(|e| e.name() == "noise")
+                {
+                    return Err(value_error(
+                        path,
+                        "monte_carlo.noise",
+                        "matrix.effects has a 'noise' effect too: draw the noise or fix it, not both",
+                    ));
+                }
+                Some(Draws {
+                    count: mc.draws,
+                    link_error,
+                    noise,
+                })
+            }
+        };
+        let campaign = Campaign {
+            path: path.to_path_buf(),
+            name,
+            description: file.campaign.description.unwrap_or_default(),
+            engines,
+            seed: file.campaign.seed.unwrap_or(1),
+            models: loaded.into_iter().map(|(_, d)| d).collect(),
+            blocks,
+            draws,
+            mcap: file.output.mcap,
+        };
+        campaign.check()?;
+        Ok(campaign)
+    }
+
+    /// Every run, in the table's order: models, stiffness sets, laws, effects, parameter
+    /// errors, references, modes, rates, durations, planes, then draws, the last varying
+    /// fastest.
+    pub fn runs(&self) -> Vec<RunSpec> {
+        let draws: Vec<Option<Drawn>> = match &self.draws {
+            None => vec![None],
+            Some(d) => (0..d.count).map(|i| Some(self.draw(d, i))).collect(),
+        };
+        let mut runs = Vec::new();
+        for (block, model_index) in self
+            .blocks
+            .iter()
+            .flat_map(|b| b.models.iter().map(move |&m| (b, m)))
+        {
+            let model = &self.models[model_index];
+            let model_hash = hex(&Sha256::digest(
+                [
+                    model.model_text.as_bytes(),
+                    b"\0",
+                    model.urdf_text.as_bytes(),
+                ]
+                .concat(),
+            ));
+            let sets: Vec<StiffnessSet> = match &block.stiffness_sets {
+                None => model.default_stiffness_sets(),
+                Some(specs) => specs
+                    .iter()
+                    .map(|s| model.stiffness_set(s).expect("checked at load"))
+                    .collect(),
+            };
+            for set in &sets {
+                for &controller in &block.controllers {
+                    for effects in &block.effects {
+                        for &parameter_error in &block.parameter_errors {
+                            for &reference in &block.references {
+                                for &mode in &block.modes {
+                                    for &rate in &block.rates {
+                                        for &duration in &block.durations {
+                                            for &plane in &block.planes {
+                                                for draw in &draws {
+                                                    let mut draw = draw.clone();
+                                                    if let Some(d) = draw.as_mut() {
+                                                        d.link_errors.truncate(model.dof());
+                                                    }
+                                                    runs.push(RunSpec {
+                                                        index: runs.len(),
+                                                        model: model.name.clone(),
+                                                        model_index,
+                                                        model_hash: model_hash.clone(),
+                                                        controller,
+                                                        stiffness_set: set.name.clone(),
+                                                        stiffness: set.stiffness.clone(),
+                                                        effects: effects
+                                                            .iter()
+                                                            .map(Effect::label)
+                                                            .collect(),
+                                                        parameter_error,
+                                                        reference: reference_name(reference),
+                                                        mode,
+                                                        rate,
+                                                        duration,
+                                                        plane: plane.name(),
+                                                        engine: engines_name(self.engines),
+                                                        seed: self.seed_of(draw.as_ref()),
+                                                        draw,
+                                                    });
+                                                }
+                                            }
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        runs
+    }
+
+    /// Draw `index`: its own ChaCha8 stream, seeded from the campaign seed and the index,
+    /// so that a draw does not depend on how many others there are.
+    fn draw(&self, draws: &Draws, index: usize) -> Drawn {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(self.seed, index as u64));
+        let link_errors = match &draws.link_error {
+            Some(d) => (0..MAX_DOF).map(|_| d.sample(&mut rng)).collect(),
+            None => Vec::new(),
+        };
+        let noise = draws.noise.map(|d| d.sample(&mut rng).abs());
+        Drawn {
+            index,
+            link_errors,
+            noise,
+        }
+    }
+
+    /// The noise seed of a run: the campaign seed, or one per draw.
+    fn seed_of(&self, draw: Option<&Drawn>) -> u64 {
+        match draw {
+            None => self.seed,
+            Some(d) => mix(self.seed, (1 << 32) + d.index as u64),
+        }
+    }
+
+    /// The request that runs `run`: one law at one stiffness set, no files but the
+    /// run's MCAP recording when the campaign asks for them (written into `mcap_folder`).
+    pub fn request(
+        &self,
+        run: &RunSpec,
+        mcap_folder: Option<&Path>,
+        stop: &Stop,
+        progress: &Progress,
+    ) -> Request {
+        let description = self.models[run.model_index].clone();
+        let mut effects: Vec<Effect> = run
+            .effects
+            .iter()
+            .map(|e| Effect::parse(e).expect("labels parse"))
+            .collect();
+        let mut link_errors = Vec::new();
+        if let Some(d) = &run.draw {
+            link_errors = d.link_errors.clone();
+            if let Some(sigma) = d.noise {
+                effects.push(Effect::Noise(sigma));
+            }
+        }
+        let mut timing = Timing::paper(run.mode);
+        timing.rate = run.rate;
+        Request {
+            description,
+            engines: self.engines,
+            controllers: vec![run.controller],
+            stiffness_sets: vec![StiffnessSet {
+                name: run.stiffness_set.clone(),
+                stiffness: run.stiffness.clone(),
+            }],
+            plane: if run.plane == Plane::Vertical.name() {
+                Plane::Vertical
+            } else {
+                Plane::Horizontal
+            },
+            reference: if run.reference == reference_name(ReferenceKind::RestToRest) {
+                ReferenceKind::RestToRest
+            } else {
+                ReferenceKind::Sinusoid
+            },
+            duration: run.duration,
+            timing,
+            effects,
+            seed: run.seed,
+            parameter_error: run.parameter_error,
+            link_errors,
+            csv: None,
+            mcap: mcap_folder.map(|f| f.join(format!("{:06}-{}.mcap", run.index, run.id()))),
+            traces: false,
+            stop: stop.clone(),
+            progress: progress.clone(),
+            max_samples: f64::INFINITY,
+            provenance: BTreeMap::from([
+                ("campaign".to_string(), self.name.clone()),
+                ("run_id".to_string(), run.id()),
+            ]),
+        }
+    }
+
+    /// Every run can run: its options go together and its law fits its robot.
+    fn check(&self) -> Result<(), MatrixError> {
+        let stop = Stop::default();
+        let progress = Progress::default();
+        let mut seen: BTreeMap<String, usize> = BTreeMap::new();
+        for run in self.runs() {
+            if let Some(first) = seen.insert(run.id(), run.index) {
+                return Err(value_error(
+                    &self.path,
+                    "matrix",
+                    format!(
+                        "runs {first} and {} are the same run ({}): two [[matrix]] tables overlap",
+                        run.index,
+                        run.label()
+                    ),
+                ));
+            }
+            let request = self.request(&run, None, &stop, &progress);
+            campaign::validate(&request).map_err(|cause| MatrixError::Run {
+                path: self.path.clone(),
+                index: run.index,
+                label: run.label(),
+                cause,
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// Reads one `[matrix]` table; its models are loaded into `loaded` (name, description)
+/// unless an earlier table loaded them.
+fn parse_block(
+    path: &Path,
+    m: Matrix,
+    loaded: &mut Vec<(String, Description)>,
+) -> Result<Block, MatrixError> {
+    let folder = path.parent().unwrap_or(Path::new("."));
+    let model_names = m.model.unwrap_or_else(|| vec!["builtin".into()]);
+    distinct(path, "matrix.model", &model_names, |s| s.clone())?;
+    let models = model_names
+        .iter()
+        .map(|name| {
+            if let Some(i) = loaded.iter().position(|(n, _)| n == name) {
+                return Ok(i);
+            }
+            let description = match name.as_str() {
+                "builtin" => Description::builtin(),
+                file => Description::load(&folder.join(file)),
+            }?;
+            loaded.push((name.clone(), description));
+            Ok(loaded.len() - 1)
+        })
+        .collect::<Result<Vec<_>, MatrixError>>()?;
+    let controllers = m
+        .controller
+        .iter()
+        .map(|name| {
+            ControllerKind::from_name(name).ok_or_else(|| {
+                let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
+                value_error(
+                    path,
+                    "matrix.controller",
+                    format!(
+                        "unknown controller '{name}' (expected one of {})",
+                        known.join(", ")
+                    ),
+                )
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    distinct(path, "matrix.controller", &controllers, |c| c.name())?;
+    if let Some(sets) = &m.stiffness_set {
+        distinct(path, "matrix.stiffness_set", sets, |s| s.clone())?;
+        for &model in &models {
+            for set in sets {
+                loaded[model]
+                    .1
+                    .stiffness_set(set)
+                    .map_err(|e| value_error(path, "matrix.stiffness_set", e.to_string()))?;
+            }
+        }
+    }
+    let effects = m
+        .effects
+        .unwrap_or_else(|| vec![EffectCell::Together(Vec::new())])
+        .into_iter()
+        .map(|cell| {
+            let specs = match cell {
+                EffectCell::One(s) if s == "none" => Vec::new(),
+                EffectCell::One(s) => vec![s],
+                EffectCell::Together(list) => list,
+            };
+            let effects = specs
+                .iter()
+                .map(|s| Effect::parse(s))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| value_error(path, "matrix.effects", e.to_string()))?;
+            if let Some((_, e)) = effects
+                .iter()
+                .enumerate()
+                .find(|(i, e)| effects[..*i].iter().any(|o| o.name() == e.name()))
+            {
+                return Err(value_error(
+                    path,
+                    "matrix.effects",
+                    format!("an entry gives '{}' twice", e.name()),
+                ));
+            }
+            Ok(effects)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    distinct(path, "matrix.effects", &effects, |list| {
+        list.iter().map(Effect::label).collect::<Vec<_>>().join(" ")
+    })?;
+    let parameter_errors = m.parameter_error.unwrap_or_else(|| vec![0.0]);
+    distinct(path, "matrix.parameter_error", &parameter_errors, |e| {
+        number(*e)
+    })?;
+    if let Some(e) = parameter_errors
+        .iter()
+        .find(|e| !(**e > -1.0 && e.is_finite()))
+    {
+        return Err(value_error(
+            path,
+            "matrix.parameter_error",
+            format!(
+                "must be above -1 (the model's masses stay positive), got {}",
+                number(*e)
+            ),
+        ));
+    }
+    let references = m
+        .reference
+        .unwrap_or_else(|| vec!["sinusoid".into()])
+        .iter()
+        .map(|r| match r.as_str() {
+            "sinusoid" => Ok(ReferenceKind::Sinusoid),
+            "rest-to-rest" => Ok(ReferenceKind::RestToRest),
+            other => Err(value_error(
+                path,
+                "matrix.reference",
+                format!("unknown reference '{other}' (expected sinusoid or rest-to-rest)"),
+            )),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    distinct(path, "matrix.reference", &references, |r| {
+        reference_name(*r)
+    })?;
+    let modes = m
+        .mode
+        .unwrap_or_else(|| vec!["sampled".into()])
+        .iter()
+        .map(|r| match r.as_str() {
+            "sampled" => Ok(Mode::Sampled),
+            "continuous" => Ok(Mode::Continuous),
+            other => Err(value_error(
+                path,
+                "matrix.mode",
+                format!("unknown mode '{other}' (expected sampled or continuous)"),
+            )),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    distinct(path, "matrix.mode", &modes, |m| m.name())?;
+    let planes = m
+        .plane
+        .unwrap_or_else(|| vec!["horizontal".into()])
+        .iter()
+        .map(|r| match r.as_str() {
+            "horizontal" => Ok(Plane::Horizontal),
+            "vertical" => Ok(Plane::Vertical),
+            other => Err(value_error(
+                path,
+                "matrix.plane",
+                format!("unknown plane '{other}' (expected horizontal or vertical)"),
+            )),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    distinct(path, "matrix.plane", &planes, |p| p.name())?;
+    let rates = m.rate.unwrap_or_else(|| vec![1000.0]);
+    distinct(path, "matrix.rate", &rates, |r| number(*r))?;
+    finite_positive(path, "matrix.rate", &rates)?;
+    let durations = m.duration.unwrap_or_else(|| vec![10.0]);
+    distinct(path, "matrix.duration", &durations, |r| number(*r))?;
+    finite_positive(path, "matrix.duration", &durations)?;
+    Ok(Block {
+        models,
+        controllers,
+        stiffness_sets: m.stiffness_set,
+        effects,
+        parameter_errors,
+        references,
+        modes,
+        rates,
+        durations,
+        planes,
+    })
+}
+
+fn distribution(path: &Path, key: &str, d: DistributionSpec) -> Result<Distribution, MatrixError> {
+    let need = |v: Option<f64>, field: &str| {
+        v.filter(|x| x.is_finite()).ok_or_else(|| {
+            value_error(
+                path,
+                key,
+                format!("{} needs a finite '{field}'", d.distribution),
+            )
+        })
+    };
+    let dist = match d.distribution.as_str() {
+        "uniform" if d.mean.is_none() && d.std.is_none() => {
+            let (low, high) = (need(d.low, "low")?, need(d.high, "high")?);
+            if low > high {
+                return Err(value_error(
+                    path,
+                    key,
+                    format!("low ({}) is above high ({})", number(low), number(high)),
+                ));
+            }
+            Distribution::Uniform { low, high }
+        }
+        "normal" if d.low.is_none() && d.high.is_none() => {
+            let (mean, std) = (need(d.mean, "mean")?, need(d.std, "std")?);
+            if std < 0.0 {
+                return Err(value_error(
+                    path,
+                    key,
+                    format!("std must be ≥ 0, got {}", number(std)),
+                ));
+            }
+            Distribution::Normal { mean, std }
+        }
+        "uniform" => return Err(value_error(path, key, "uniform takes low and high only")),
+        "normal" => return Err(value_error(path, key, "normal takes mean and std only")),
+        other => {
+            return Err(value_error(
+                path,
+                key,
+                format!("unknown distribution '{other}' (expected uniform or normal)"),
+            ));
+        }
+    };
+    Ok(dist)
+}
+
+/// SplitMix64 of a seed and a stream number: independent seeds for independent streams.
+fn mix(seed: u64, stream: u64) -> u64 {
+    let mut z = seed ^ stream.wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The campaign-file name of a reference.
+pub fn reference_name(r: ReferenceKind) -> &'static str {
+    match r {
+        ReferenceKind::Sinusoid => "sinusoid",
+        ReferenceKind::RestToRest => "rest-to-rest",
+    }
+}
+
+/// The campaign-file name of the engines.
+pub fn engines_name(e: Engines) -> &'static str {
+    match e {
+        Engines::Analytic => "analytic",
+        Engines::Mujoco => "mujoco",
+        Engines::Both => "both",
+    }
+}
