@@ -65,7 +65,7 @@ pub enum MatrixError {
         /// The run's scenario, in short.
         label: String,
         /// Why it cannot run.
-        cause: CampaignError,
+        cause: Box<CampaignError>,
     },
 }
 
@@ -679,7 +679,7 @@ impl Campaign {
                 path: self.path.clone(),
                 index: run.index,
                 label: run.label(),
-                cause,
+                cause: Box::new(cause),
             })?;
         }
         Ok(())
