@@ -4,6 +4,7 @@ mod util;
 
 mod adaptive;
 mod cli;
+mod conclusion;
 mod convergence;
 mod defects;
 mod jets;

@@ -176,7 +176,11 @@ fn identities(
                 residual(&with(with(ds2, damping), spring(-1.0))),
             ));
         }
-        ControllerKind::SlotineLi | ControllerKind::AdaptiveBackstepping => unreachable!(),
+        ControllerKind::SlotineLi
+        | ControllerKind::AdaptiveBackstepping
+        | ControllerKind::Composite
+        | ControllerKind::Tomei
+        | ControllerKind::Dlr => unreachable!("checked in adaptive.rs and conclusion.rs"),
     }
     checks
 }

@@ -56,6 +56,34 @@ pub struct AdaptiveGains {
     pub motor_gain: f64,
 }
 
+/// K_v of the composite singular-perturbation law: the fast control K_v (q̇1 − q̇2)
+/// damps the joint deflection rate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CompositeGains<const N: usize> {
+    /// K_v (diagonal), N·m·s/rad. Default 2√(K J): the boundary layer
+    /// J δ̈ + K_v δ̇ + K δ = 0 of the deflection δ = q2 − q1 (links held still) critically
+    /// damped, at whichever stiffness the robot has.
+    pub damping: SVector<f64, N>,
+}
+
+/// The motor-side PD of the set-point laws (Tomei 1991 and the DLR law):
+/// u_m = Kp (q̄2 − q2) − Kd q̇2 + g(q1d), q̄2 = q1d + K⁻¹ g(q1d).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RegulationGains<const N: usize> {
+    /// Kp (diagonal), N·m/rad. Default 4 D_ii(0): with the springs rigid, the links would
+    /// ring at 2 rad/s, the rate Λ1 of the tracking laws.
+    pub stiffness: SVector<f64, N>,
+    /// Kd (diagonal), N·m·s/rad. Default 5 D_ii(0): the links get damping only through
+    /// the springs; of Kd = 1, 2.4 and 5 D_ii(0) on arm.md's arm the largest settles
+    /// fastest at both stiffness sets (|q̃1| ≤ 2e-3 rad 5 s after the move).
+    pub damping: SVector<f64, N>,
+    /// J_θ/J of the DLR law's torque feedback: the motor inertia the loop leaves. Any
+    /// positive value keeps the energy argument; below 1 the feedback makes the motors
+    /// lighter (faster), 1 is Tomei's law. Default 0.25: the torque feedback gain
+    /// J J_θ⁻¹ − 1 = 3.
+    pub inertia_ratio: f64,
+}
+
 /// Every law's gains for one robot.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Gains<const N: usize> {
@@ -69,6 +97,10 @@ pub struct Gains<const N: usize> {
     pub passivity: PassivityGains<N>,
     /// Γ1 … Γ5 and δ: (50).
     pub adaptive: AdaptiveGains,
+    /// K_v: the composite singular-perturbation law.
+    pub composite: CompositeGains<N>,
+    /// Kp, Kd, J_θ/J: the set-point laws of Tomei and of the DLR.
+    pub regulation: RegulationGains<N>,
 }
 
 impl<const N: usize> Gains<N> {
@@ -130,6 +162,18 @@ impl<const N: usize> Gains<N> {
                 det_bound: positive("det_bound", file.det_bound.unwrap_or(0.1))?,
                 motor_gain: positive("adaptive_c", file.adaptive_c.unwrap_or(10.0))?,
             },
+            composite: CompositeGains {
+                damping: vector(
+                    "kv",
+                    &file.kv,
+                    robot.stiffness.component_mul(&j).map(|kj| 2.0 * kj.sqrt()),
+                )?,
+            },
+            regulation: RegulationGains {
+                stiffness: vector("kp", &file.kp, d0.diagonal() * 4.0)?,
+                damping: vector("kd", &file.kd, d0.diagonal() * 5.0)?,
+                inertia_ratio: positive("inertia_ratio", file.inertia_ratio.unwrap_or(0.25))?,
+            },
         })
     }
 }
@@ -149,6 +193,10 @@ impl<const N: usize> Gains<N> {
             ("adaptation_gains", format!("{:?}", self.adaptive.gamma)),
             ("det_bound", self.adaptive.det_bound.to_string()),
             ("adaptive_c", self.adaptive.motor_gain.to_string()),
+            ("kv", v(&self.composite.damping)),
+            ("kp", v(&self.regulation.stiffness)),
+            ("kd", v(&self.regulation.damping)),
+            ("inertia_ratio", self.regulation.inertia_ratio.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("gains.{k}"), v))

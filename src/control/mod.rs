@@ -11,9 +11,11 @@
 
 pub mod adaptive;
 pub mod backstepping;
+pub mod composite;
 pub mod decoupling;
 pub mod gains;
 pub mod lozano_brogliato;
+pub mod motor_pd;
 pub mod passivity;
 pub mod rigid;
 
@@ -21,7 +23,10 @@ use nalgebra::SVector;
 
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
-pub use gains::{AdaptiveGains, DecouplingGains, Gains, PassivityGains, RigidGains};
+pub use gains::{
+    AdaptiveGains, CompositeGains, DecouplingGains, Gains, PassivityGains, RegulationGains,
+    RigidGains,
+};
 
 /// The laws, by the names the command line uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
@@ -41,11 +46,20 @@ pub enum ControllerKind {
     Passivity,
     /// Adaptive backstepping for unknown link parameters, Section 4.2.1, eq. (50).
     AdaptiveBackstepping,
+    /// Composite singular-perturbation law (Spong 1987): rigid Slotine–Li plus fast
+    /// damping of the joint deflection rate.
+    Composite,
+    /// Motor-side PD with gravity compensation for set-point regulation (Tomei 1991).
+    Tomei,
+    /// The DLR joint-torque-feedback passivity-based regulator (Albu-Schäffer, Ott &
+    /// Hirzinger 2007).
+    Dlr,
 }
 
 impl ControllerKind {
-    /// Every law, in the paper's order after the baseline.
-    pub const ALL: [ControllerKind; 7] = [
+    /// Every law, in the paper's order after the baseline, then the laws its conclusion
+    /// points to.
+    pub const ALL: [ControllerKind; 10] = [
         ControllerKind::SlotineLi,
         ControllerKind::Decoupling,
         ControllerKind::Backstepping,
@@ -53,6 +67,16 @@ impl ControllerKind {
         ControllerKind::PassivityLb,
         ControllerKind::Passivity,
         ControllerKind::AdaptiveBackstepping,
+        ControllerKind::Composite,
+        ControllerKind::Tomei,
+        ControllerKind::Dlr,
+    ];
+
+    /// The laws the paper's conclusion points to, which are not the paper's own.
+    pub const CONCLUSION: [ControllerKind; 3] = [
+        ControllerKind::Composite,
+        ControllerKind::Tomei,
+        ControllerKind::Dlr,
     ];
 
     /// The command-line name.
@@ -65,6 +89,9 @@ impl ControllerKind {
             ControllerKind::PassivityLb => "passivity-lb",
             ControllerKind::Passivity => "passivity",
             ControllerKind::AdaptiveBackstepping => "adaptive-backstepping",
+            ControllerKind::Composite => "composite",
+            ControllerKind::Tomei => "tomei",
+            ControllerKind::Dlr => "dlr",
         }
     }
 
@@ -78,6 +105,9 @@ impl ControllerKind {
             ControllerKind::PassivityLb => "(27)",
             ControllerKind::Passivity => "(28)",
             ControllerKind::AdaptiveBackstepping => "(50)",
+            ControllerKind::Composite => "SP",
+            ControllerKind::Tomei => "PD",
+            ControllerKind::Dlr => "DLR",
         }
     }
 
@@ -89,6 +119,12 @@ impl ControllerKind {
     /// Whether the law is designed for the rigid robot (and runs on the rigid engine).
     pub fn is_rigid(self) -> bool {
         self == ControllerKind::SlotineLi
+    }
+
+    /// Whether the law regulates to a set point instead of tracking: it runs on the
+    /// rest-to-rest reference, whatever reference the request names.
+    pub fn is_regulator(self) -> bool {
+        matches!(self, ControllerKind::Tomei | ControllerKind::Dlr)
     }
 
     /// Whether the law can be built on `model`: every law can but the adaptive one,
@@ -133,6 +169,15 @@ impl ControllerKind {
             ControllerKind::AdaptiveBackstepping => {
                 Box::new(adaptive::AdaptiveBackstepping::new(model, gains))
             }
+            ControllerKind::Composite => Box::new(composite::Composite::new(model, gains)),
+            ControllerKind::Tomei => Box::new(motor_pd::MotorPd::new(
+                model,
+                gains,
+                motor_pd::Variant::Tomei,
+            )),
+            ControllerKind::Dlr => {
+                Box::new(motor_pd::MotorPd::new(model, gains, motor_pd::Variant::Dlr))
+            }
         }
     }
 }
@@ -144,7 +189,8 @@ pub struct Signals<const N: usize> {
     pub q1_error: SVector<f64, N>,
     /// s1 = q̃̇1 + Λ1 q̃1 (7), rad/s.
     pub s1: SVector<f64, N>,
-    /// u_R (9): the Slotine–Li torque of the rigid part, N·m.
+    /// u_R (9): the Slotine–Li torque of the rigid part, N·m (zero for the set-point
+    /// laws, which have none).
     pub u_r: SVector<f64, N>,
     /// The motor reference q2d and its first two derivatives (rad, rad/s, rad/s²);
     /// `None` for the rigid law.

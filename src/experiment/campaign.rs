@@ -289,6 +289,7 @@ impl Request {
             .robot::<N>(self.plane, &stiffness.stiffness)?;
         let gains = Gains::new(&plant, &self.description.gains)?;
         let reference = match self.reference {
+            _ if controller.is_regulator() => Reference::rest_to_rest(self.duration / 2.0),
             ReferenceKind::Sinusoid => Reference::paper(),
             ReferenceKind::RestToRest => Reference::rest_to_rest(self.duration / 2.0),
         };

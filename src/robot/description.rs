@@ -283,6 +283,14 @@ pub struct GainFile {
     pub det_bound: Option<f64>,
     /// c of the adaptive law's motor steps.
     pub adaptive_c: Option<f64>,
+    /// K_v of the composite law (diagonal), N·m·s/rad.
+    pub kv: Option<Vec<f64>>,
+    /// Kp of the set-point laws (diagonal), N·m/rad.
+    pub kp: Option<Vec<f64>>,
+    /// Kd of the set-point laws (diagonal), N·m·s/rad.
+    pub kd: Option<Vec<f64>>,
+    /// J_θ/J of the DLR law's torque feedback, positive.
+    pub inertia_ratio: Option<f64>,
 }
 
 #[derive(Deserialize)]

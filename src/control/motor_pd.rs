@@ -1,0 +1,142 @@
+//! Motor-side PD with gravity compensation for set-point regulation: Tomei's law
+//! (Tomei 1991) and the DLR law with joint-torque feedback (Albu-Schäffer, Ott &
+//! Hirzinger 2007), one law with the torque feedback as its variant.
+
+use nalgebra::SVector;
+use num_dual::Dual64;
+
+use super::rigid::weighted;
+use super::{Controller, Gains, Output, RegulationGains, Signals};
+use crate::reference::Jet;
+use crate::robot::{FlexibleJointRobot, State};
+use crate::scalar::{Real, lift};
+
+/// Which of the two laws.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variant {
+    /// Tomei (1991): u = u_m, the motor PD alone.
+    Tomei,
+    /// Albu-Schäffer, Ott & Hirzinger (2007): the measured joint torque τ = K (q2 − q1)
+    /// fed back so that the motors behave as if their inertia were J_θ.
+    Dlr,
+}
+
+/// With the set point q1d (held constant once the rest-to-rest reference ends),
+/// q̄2 = q1d + K⁻¹ g(q1d) the motor angle that holds the links there, and
+///
+/// ```text
+/// u_m = Kp (q̄2 − q2) − Kd q̇2 + g(q1d)
+/// u   = u_m                                  (Tomei)
+/// u   = J J_θ⁻¹ u_m + (I − J J_θ⁻¹) τ,  τ = K (q2 − q1)     (DLR)
+/// ```
+///
+/// In both cases the motor equation of (1) becomes J_θ q̈2 + τ = u_m (J_θ = J for
+/// Tomei): the DLR feedback shapes the motor inertia and nothing else. The energy
+///
+/// ```text
+/// V = ½ q̇1ᵀDq̇1 + ½ q̇2ᵀJ_θq̇2 + ½ (q1 − q2)ᵀK(q1 − q2) + ½ (q2 − q̄2)ᵀKp(q2 − q̄2)
+///     + U(q1) − q2ᵀg(q1d) − V*(q1d)
+/// ```
+///
+/// (U the gravitational potential, V* the value of the rest at the equilibrium so that
+/// V = 0 there) has, along the closed loop, V̇ = −q̇2ᵀKd q̇2 + ∂V/∂t, where ∂V/∂t comes
+/// from q1d(t) and vanishes once the reference rests. The equilibrium (q1d, q̄2) is then
+/// globally asymptotically stable (LaSalle) when the potential part of V is radially
+/// unbounded with a single minimum: sufficient is λ_min([K −K; −K K + Kp]) > α with α a
+/// bound of ‖∂g/∂q‖ (Tomei's condition; in a horizontal plane g = 0 and any Kp, Kd > 0
+/// will do).
+///
+/// Reported signals: s1 = q̃̇1 + Λ1 q̃1 with the tracking laws' Λ1 (for comparison only;
+/// the law does not use it), u_R = 0 (there is no rigid part), q2d = (q̄2, q̄̇2, 0).
+#[derive(Clone, Debug)]
+pub struct MotorPd<const N: usize> {
+    model: FlexibleJointRobot<N>,
+    gains: RegulationGains<N>,
+    /// J_θ: J for Tomei, J_θ/J × J for the DLR law.
+    shaped_inertia: SVector<f64, N>,
+    /// Λ1, only for the reported s1.
+    lambda: SVector<f64, N>,
+}
+
+impl<const N: usize> MotorPd<N> {
+    /// The law on its nominal model.
+    pub fn new(model: &FlexibleJointRobot<N>, gains: &Gains<N>, variant: Variant) -> MotorPd<N> {
+        let ratio = match variant {
+            Variant::Tomei => 1.0,
+            Variant::Dlr => gains.regulation.inertia_ratio,
+        };
+        MotorPd {
+            model: model.clone(),
+            gains: gains.regulation,
+            shaped_inertia: model.rotor_inertia * ratio,
+            lambda: gains.rigid.lambda,
+        }
+    }
+
+    /// g(q1d) and q̄2 = q1d + K⁻¹ g(q1d), for any scalar.
+    fn set_point<T: Real>(&self, q1d: &SVector<T, N>) -> (SVector<T, N>, SVector<T, N>) {
+        let g = self.model.chain.gravity_torque(&self.model.chain.pose(q1d));
+        let q2bar = q1d + g.component_div(&lift::<T, N>(&self.model.stiffness));
+        (g, q2bar)
+    }
+
+    /// The terms of V that depend on the set point, ½ (q2 − q̄2)ᵀKp(q2 − q̄2) −
+    /// q2ᵀg(q1d) − V*(q1d), for any scalar: on a dual q1d they give their time derivative.
+    fn set_point_energy<T: Real>(&self, q2: &SVector<f64, N>, q1d: &SVector<T, N>) -> T {
+        let (g, q2bar) = self.set_point(q1d);
+        let deflection = q2bar - q1d;
+        let k = lift::<T, N>(&self.model.stiffness);
+        let kp = lift::<T, N>(&self.gains.stiffness);
+        let q2 = lift::<T, N>(q2);
+        let e = q2 - q2bar;
+        let half = T::from(0.5);
+        let rest = deflection.component_mul(&k).dot(&deflection) * half
+            + self
+                .model
+                .chain
+                .potential_energy(&self.model.chain.pose(q1d))
+            - q2bar.dot(&g);
+        e.component_mul(&kp).dot(&e) * half - q2.dot(&g) - rest
+    }
+}
+
+impl<const N: usize> Controller<N> for MotorPd<N> {
+    fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+        let m = &self.model;
+        let q1d =
+            SVector::<Dual64, N>::from_fn(|i, _| Dual64::new(reference.d[0][i], reference.d[1][i]));
+        let (g, q2bar) = self.set_point(&q1d);
+        let (g, q2bar, dq2bar) = (g.map(|v| v.re), q2bar.map(|v| v.re), q2bar.map(|v| v.eps));
+        let (k, j, jt) = (&m.stiffness, &m.rotor_inertia, &self.shaped_inertia);
+        let (kp, kd) = (&self.gains.stiffness, &self.gains.damping);
+        let u_m = kp.component_mul(&(q2bar - x.q2)) - kd.component_mul(&x.dq2) + g;
+        let tau = m.spring_torque(x);
+        // J J_θ⁻¹ u_m + (I − J J_θ⁻¹) τ; equal to u_m when J_θ = J.
+        let scale = j.component_div(jt);
+        let u = scale.component_mul(&u_m) + (SVector::repeat(1.0) - scale).component_mul(&tau);
+
+        let pose = m.chain.pose(&x.q1);
+        let d = m.chain.mass_matrix_crba(&pose);
+        let spring = x.q1 - x.q2;
+        let set_point = self.set_point_energy(&x.q2, &q1d);
+        let q1_error = x.q1 - reference.d[0];
+        let q1_error_rate = x.dq1 - reference.d[1];
+        Output {
+            u,
+            signals: Signals {
+                q1_error,
+                s1: q1_error_rate + self.lambda.component_mul(&q1_error),
+                u_r: SVector::zeros(),
+                q2d: Some([q2bar, dq2bar, SVector::zeros()]),
+                s2: None,
+                e2: None,
+                lyapunov: 0.5 * x.dq1.dot(&(d * x.dq1))
+                    + 0.5 * weighted(&x.dq2, jt, &x.dq2)
+                    + 0.5 * weighted(&spring, k, &spring)
+                    + m.chain.potential_energy(&pose)
+                    + set_point.re,
+                lyapunov_rate: -weighted(&x.dq2, kd, &x.dq2) + set_point.eps,
+            },
+        }
+    }
+}

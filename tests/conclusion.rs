@@ -1,0 +1,168 @@
+//! The laws the paper's conclusion points to: the composite singular-perturbation law
+//! and the set-point laws of Tomei and of the DLR. Each one's closed loop and energy
+//! identity along simulated trajectories, the decrease its stability statement gives,
+//! and convergence at both stiffness sets of arm.md.
+
+use nalgebra::{SMatrix, SVector};
+
+use flexjoint::control::{ControllerKind, Gains};
+use flexjoint::experiment::Scenario;
+use flexjoint::reference::Reference;
+use flexjoint::robot::{FlexibleJointRobot, Plane};
+
+use crate::util::{Kept, SETS, arm2, continuous};
+
+type V = SVector<f64, 2>;
+
+/// 10 s in continuous time from arm.md's start (the set-point laws: from the start of
+/// the 5 s rest-to-rest move), sampled at 200 Hz; checks V(t) − V(0) = ∫V̇ to 1e-6 of
+/// V(0) and returns the samples and the final |q̃1|.
+fn run(
+    robot: &FlexibleJointRobot<2>,
+    gains: &Gains<2>,
+    kind: ControllerKind,
+) -> (Vec<Kept<2>>, f64) {
+    let mut scenario = continuous(robot, gains, kind, 10.0, 200.0);
+    if kind.is_regulator() {
+        scenario.reference = Reference::rest_to_rest(5.0);
+        scenario.start = Scenario::paper_start(robot, &scenario.reference);
+    }
+    let mut keep = crate::util::Keep::default();
+    let outcome = flexjoint::experiment::run(&scenario, &mut keep).unwrap();
+    assert!(outcome.divergence.is_none(), "{kind:?} diverged");
+    let residual = outcome.metrics.lyapunov_residual.unwrap();
+    assert!(
+        residual <= 1e-6,
+        "{kind:?} at K = {:?}: V(t) − V(0) − ∫V̇ reaches {residual:e} of V(0)",
+        robot.stiffness
+    );
+    (keep.0, outcome.metrics.final_error)
+}
+
+/// |a − b| relative to |a| + |b|.
+fn mismatch(a: &V, b: &V) -> f64 {
+    (a - b).norm() / (a.norm() + b.norm()).max(1e-300)
+}
+
+/// (D + J) ṡ + (C + B) s = −(J δ̈ + K_v δ̇), δ = q2 − q1, from the plant's
+/// accelerations; the tracking error shrinks with K as the boundary layer gets faster.
+#[test]
+fn composite_law_is_the_rigid_loop_driven_by_the_deflection() {
+    let mut finals = Vec::new();
+    for set in SETS {
+        let (robot, gains) = arm2(&set, Plane::Horizontal);
+        let (samples, final_error) = run(&robot, &gains, ControllerKind::Composite);
+        let (lambda, b) = (
+            gains.rigid.lambda,
+            gains.rigid.damping + gains.passivity.damping,
+        );
+        let j = SMatrix::<f64, 2, 2>::from_diagonal(&robot.rotor_inertia);
+        for s in &samples {
+            let x = &s.state;
+            let [q1d, dq1d, ddq1d] = [s.reference.d[0], s.reference.d[1], s.reference.d[2]];
+            let jet = robot.chain.inertia_jet(&x.q1);
+            let c = jet.coriolis(&x.dq1);
+            let a1 = robot.link_acceleration(x);
+            let a2 = robot.motor_acceleration(x, &s.output.u);
+            let sv = x.dq1 - dq1d + lambda.component_mul(&(x.q1 - q1d));
+            let ds = a1 - ddq1d + lambda.component_mul(&(x.dq1 - dq1d));
+            let left = (jet.d + j) * ds + c * sv + b.component_mul(&sv);
+            let right = -(j * (a2 - a1) + gains.composite.damping.component_mul(&(x.dq2 - x.dq1)));
+            let r = mismatch(&left, &right);
+            assert!(
+                r < 1e-6,
+                "K = {set:?}, t = {}: the closed loop holds to {r:e}",
+                s.t
+            );
+        }
+        finals.push(final_error);
+    }
+    // Tikhonov: the error is O(K^(−½)) or better; K grows 100 to 400 times from A to B.
+    assert!(finals[0] < 2e-2, "|q̃1(10 s)| = {:e} at set A", finals[0]);
+    assert!(finals[1] < 1e-3, "|q̃1(10 s)| = {:e} at set B", finals[1]);
+    assert!(
+        finals[1] < finals[0] / 5.0,
+        "the error does not shrink with K: {finals:?}"
+    );
+}
+
+/// J_θ q̈2 + K (q2 − q1) = Kp (q̄2 − q2) − Kd q̇2 + g(q1d) along the run; V̇ ≤ 0 and V
+/// non-increasing once the reference rests; convergence to the set point.
+fn check_set_point_law(kind: ControllerKind) {
+    for set in SETS {
+        let (robot, gains) = arm2(&set, Plane::Horizontal);
+        let (samples, final_error) = run(&robot, &gains, kind);
+        let ratio = match kind {
+            ControllerKind::Dlr => gains.regulation.inertia_ratio,
+            _ => 1.0,
+        };
+        let (kp, kd) = (gains.regulation.stiffness, gains.regulation.damping);
+        let mut resting = Vec::new();
+        for s in &samples {
+            let x = &s.state;
+            let q2bar = s.output.signals.q2d.unwrap()[0];
+            let a2 = robot.motor_acceleration(x, &s.output.u);
+            let left = (robot.rotor_inertia * ratio).component_mul(&a2) + robot.spring_torque(x);
+            let right = kp.component_mul(&(q2bar - x.q2)) - kd.component_mul(&x.dq2);
+            let r = mismatch(&left, &right);
+            assert!(
+                r < 1e-9,
+                "{kind:?}, K = {set:?}, t = {}: the motor loop holds to {r:e}",
+                s.t
+            );
+            assert!(s.output.signals.lyapunov >= 0.0, "V < 0 at t = {}", s.t);
+            if s.t >= 5.0 {
+                assert!(
+                    s.output.signals.lyapunov_rate <= 0.0,
+                    "{kind:?}: V̇ > 0 at rest, t = {}",
+                    s.t
+                );
+                resting.push(s.output.signals.lyapunov);
+            }
+        }
+        for w in resting.windows(2) {
+            assert!(w[1] <= w[0] * (1.0 + 1e-9), "{kind:?}: V increases at rest");
+        }
+        assert!(
+            resting.last().unwrap() < &(0.05 * resting[0]),
+            "{kind:?} at K = {set:?}: V falls only from {} to {:?} in 5 s at rest",
+            resting[0],
+            resting.last()
+        );
+        assert!(
+            final_error < 5e-3,
+            "{kind:?} at K = {set:?}: |q̃1(10 s)| = {final_error:e}"
+        );
+    }
+}
+
+#[test]
+fn tomei_pd_regulates_with_a_decreasing_energy() {
+    check_set_point_law(ControllerKind::Tomei);
+}
+
+#[test]
+fn dlr_torque_feedback_shapes_the_motor_inertia_and_regulates() {
+    check_set_point_law(ControllerKind::Dlr);
+}
+
+/// With J_θ = J the DLR torque feedback vanishes: the law is Tomei's, torque for torque.
+#[test]
+fn dlr_with_the_motor_inertia_unchanged_is_tomei() {
+    let (robot, mut gains) = arm2(&SETS[0], Plane::Horizontal);
+    gains.regulation.inertia_ratio = 1.0;
+    let reference = Reference::rest_to_rest(5.0);
+    let tomei = ControllerKind::Tomei.build(&robot, &gains);
+    let dlr = ControllerKind::Dlr.build(&robot, &gains);
+    let mut x = Scenario::paper_start(&robot, &reference);
+    x.dq2 = V::new(0.3, -0.2);
+    x.q2 += V::new(0.05, 0.1);
+    for t in [0.0, 1.0, 2.5, 7.0] {
+        let jet = reference.jet(t);
+        let (a, b) = (
+            tomei.control(&jet, &x, &[], &mut []),
+            dlr.control(&jet, &x, &[], &mut []),
+        );
+        assert!(mismatch(&a.u, &b.u) < 1e-15, "t = {t}: {} vs {}", a.u, b.u);
+    }
+}
