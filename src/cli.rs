@@ -46,6 +46,9 @@ enum Command {
     Robustness(RobustnessArgs),
     /// Sampled-data control: the lowest zero-order-hold rate at which each law converges.
     Sampling(SamplingArgs),
+    /// Section 4.3: each closed loop of (24)–(28) as passive blocks in negative feedback,
+    /// ∫yᵀu ≥ −β(0) checked from random starts, analytic and on MuJoCo with each effect.
+    Passivity(PassivityArgs),
     /// Model files derived from a robot description.
     #[command(subcommand)]
     Model(ModelCommand),
@@ -162,6 +165,28 @@ struct SamplingArgs {
     /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
+}
+
+#[derive(Debug, Clone, Args)]
+struct PassivityArgs {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Random starts per law, stiffness set and column.
+    #[arg(long, default_value_t = study::passivity::Options::default().starts)]
+    starts: usize,
+    /// Seed of the random starts.
+    #[arg(long, default_value_t = study::passivity::Options::default().seed)]
+    seed: u64,
+    /// Effects, one MuJoCo column each: comma-separated NAME[=VALUE] (see `run
+    /// --effect`), all at their default strengths, or none.
+    #[arg(long, value_name = "NAME[=VALUE],…|all|none", default_value = "all")]
+    effects: String,
+    /// Output grid of the analytic runs and control rate of the MuJoCo runs, Hz.
+    #[arg(long, default_value_t = study::passivity::Options::default().rate)]
+    rate: f64,
+    /// Simulated time per run, s.
+    #[arg(long, default_value_t = study::passivity::Options::default().duration)]
+    duration: f64,
 }
 
 #[derive(Debug, Subcommand)]
@@ -340,6 +365,7 @@ pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
         Some(Command::Noise(args)) => noise(args),
         Some(Command::Robustness(args)) => robustness(args),
         Some(Command::Sampling(args)) => sampling(args),
+        Some(Command::Passivity(args)) => passivity(args),
         Some(Command::Model(ModelCommand::Mjcf(args))) => mjcf(args),
         None => run(cli.run),
     }
@@ -531,6 +557,34 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     };
     let setup = args.study.setup("robustness")?;
     let result = study::robustness::run(&setup, &options)?;
+    let files = result.write(&setup)?;
+    finish(&setup, &files, started)
+}
+
+fn passivity(args: PassivityArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    control_grid("--rate", args.rate, args.duration)?;
+    if args.starts == 0 {
+        bail!("--starts must be at least 1");
+    }
+    let effects = match args.effects.as_str() {
+        "all" => Effect::defaults(),
+        "none" => Vec::new(),
+        list => list
+            .split(',')
+            .map(Effect::parse)
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    unique("--effects", &effects, Effect::label)?;
+    let options = study::passivity::Options {
+        starts: args.starts,
+        seed: args.seed,
+        effects,
+        duration: args.duration,
+        rate: args.rate,
+    };
+    let setup = args.study.setup("passivity")?;
+    let result = study::passivity::run(&setup, &options)?;
     let files = result.write(&setup)?;
     finish(&setup, &files, started)
 }

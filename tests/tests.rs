@@ -13,6 +13,7 @@ mod model;
 #[cfg(feature = "mujoco")]
 mod mujoco;
 mod paper;
+mod passivity;
 mod recording;
 mod reference;
 mod studies;

@@ -427,6 +427,24 @@ impl Request {
         )
     }
 
+    /// Runs `scenario` (one of this request's, e.g. with another start) on the request's
+    /// engines at `stiffness`, feeding `recorder`: for studies that observe the runs
+    /// themselves. Returns its rows.
+    pub fn run_scenario<const N: usize>(
+        &self,
+        scenario: &Scenario<N>,
+        stiffness: &StiffnessSet,
+        recorder: &mut dyn Recorder<N>,
+    ) -> Result<Vec<Row>, CampaignError> {
+        self.check()?;
+        let spec = RunSpec {
+            controller: scenario.controller,
+            stiffness: stiffness.clone(),
+            order: 0,
+        };
+        self.run_one(&spec, scenario, recorder)
+    }
+
     /// Runs one scenario, feeding `recorder`, and returns its rows.
     fn run_one<const N: usize>(
         &self,

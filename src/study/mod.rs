@@ -11,6 +11,7 @@ pub mod adaptation;
 pub mod continuity;
 pub mod noise;
 pub mod paper;
+pub mod passivity;
 pub mod robustness;
 pub mod sampling;
 
