@@ -84,6 +84,10 @@ struct PaperArgs {
     /// Integrator steps per run of the sweep; a stiff run's horizon ends where they run out.
     #[arg(long, default_value_t = study::continuity::Options::default().step_budget)]
     step_budget: usize,
+    /// Laws of the continuity sweep: paper (its five laws), or comma-separated names
+    /// (e.g. composite,tomei,dlr for the laws of its conclusion).
+    #[arg(long, value_name = "NAME,…|paper", default_value = "paper")]
+    continuity_controller: String,
     /// Write no MCAP recording.
     #[arg(long)]
     no_mcap: bool,
@@ -108,7 +112,8 @@ struct NoiseArgs {
     /// Seed of the noise.
     #[arg(long, default_value_t = study::noise::Options::default().seed)]
     seed: u64,
-    /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
+    /// Law(s): all (the baseline, the paper's five laws and the three of its conclusion:
+    /// composite, tomei, dlr), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -137,8 +142,9 @@ struct RobustnessArgs {
     /// Simulated time per run, s.
     #[arg(long, default_value_t = study::robustness::Options::default().duration)]
     duration: f64,
-    /// Law(s): all (the paper's five flexible-joint laws and adaptive-backstepping; the rigid
-    /// baseline has no nominal run on the flexible MuJoCo arm), or comma-separated names.
+    /// Law(s): all (the paper's five flexible-joint laws, adaptive-backstepping, composite,
+    /// tomei and dlr; the rigid baseline has no nominal run on the flexible MuJoCo arm), or
+    /// comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -162,7 +168,8 @@ struct SamplingArgs {
     /// Largest final |q̃1| of a converged run, rad.
     #[arg(long, default_value_t = study::sampling::Options::default().tolerance)]
     tolerance: f64,
-    /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
+    /// Law(s): all (the baseline, the paper's five laws and the three of its conclusion:
+    /// composite, tomei, dlr), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -277,7 +284,8 @@ struct RunArgs {
     #[arg(long, value_enum, default_value_t = EngineArg::Analytic)]
     engine: EngineArg,
     /// Law(s): all, or comma-separated names among slotine-li, decoupling, backstepping,
-    /// backstepping-robust, passivity-lb, passivity, adaptive-backstepping.
+    /// backstepping-robust, passivity-lb, passivity, adaptive-backstepping, composite,
+    /// tomei, dlr (tomei and dlr regulate: they run on the rest-to-rest reference).
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
     /// Joint stiffness: a set of the model file (e.g. A, B) or values k1,k2,… in N·m/rad.
@@ -459,6 +467,10 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
         points: args.points,
         k_max: args.k_max,
         step_budget: args.step_budget,
+        controllers: match args.continuity_controller.as_str() {
+            "paper" => study::paper_order(),
+            list => parse_controllers(list)?,
+        },
         ..Default::default()
     };
     // The comparison, the adaptation campaign and the sweep share the cores: the sweep
@@ -518,7 +530,10 @@ fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
         rate: args.rate,
         duration: args.duration,
         seed: args.seed,
-        controllers: study_controllers(&args.controller, study::paper::controllers())?,
+        controllers: study_controllers(
+            &args.controller,
+            study::noise::Options::default().controllers,
+        )?,
     };
     let setup = args.study.setup("noise")?;
     let result = study::noise::run(&setup, &options)?;
@@ -606,7 +621,10 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
         steps: args.steps,
         duration: args.duration,
         tolerance: args.tolerance,
-        controllers: study_controllers(&args.controller, study::paper::controllers())?,
+        controllers: study_controllers(
+            &args.controller,
+            study::sampling::Options::default().controllers,
+        )?,
         ..Default::default()
     };
     let setup = args.study.setup("sampling")?;

@@ -166,3 +166,35 @@ fn dlr_with_the_motor_inertia_unchanged_is_tomei() {
         assert!(mismatch(&a.u, &b.u) < 1e-15, "t = {t}: {} vs {}", a.u, b.u);
     }
 }
+
+/// The continuity sweep of Section 4.1 on the three laws: none stiffens. Their gains do
+/// not grow with K (the composite law's K_v = 2√(KJ) does, but multiplies a deflection
+/// rate that falls as the joints stiffen), so the peak torque stays bounded as
+/// K = k·K₀ grows a thousandfold.
+#[test]
+fn the_conclusions_laws_stay_bounded_as_the_joints_stiffen() {
+    let options = flexjoint::study::continuity::Options {
+        points: 4,
+        k_max: 1e3,
+        controllers: ControllerKind::CONCLUSION.to_vec(),
+        ..Default::default()
+    };
+    let sweep = flexjoint::study::continuity::run(
+        &crate::util::study_setup("conclusion-sweep"),
+        None,
+        &options,
+    )
+    .unwrap();
+    for kind in ControllerKind::CONCLUSION {
+        let points = sweep.series(kind, flexjoint::study::continuity::Start::Paper);
+        assert_eq!(points.len(), 4);
+        for p in &points {
+            assert!(!p.row.diverged(), "{kind:?} diverged at k = {}", p.k);
+        }
+        let growth = points[3].row.peak_torque / points[0].row.peak_torque;
+        assert!(
+            growth < 2.0,
+            "{kind:?}: peak |u| grows {growth}× from k = 1 to 1e3"
+        );
+    }
+}

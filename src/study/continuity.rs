@@ -50,6 +50,9 @@ pub struct Options {
     pub samples: usize,
     /// Fit the growth exponents over k ≥ this. Default 100 (the asymptotic regime).
     pub fit_from: f64,
+    /// The laws swept (Slotine–Li joins on (28)'s grid when (28) is one of them).
+    /// Default: the paper's five.
+    pub controllers: Vec<ControllerKind>,
 }
 
 impl Default for Options {
@@ -61,6 +64,7 @@ impl Default for Options {
             max_horizon: 10.0,
             samples: 4000,
             fit_from: 100.0,
+            controllers: paper_order(),
         }
     }
 }
@@ -225,7 +229,7 @@ impl Sweep<'_> {
     fn items<const N: usize>(&self) -> Result<Vec<Item>, StudyError> {
         let mut items = Vec::new();
         for k in self.options.factors() {
-            for controller in paper_order() {
+            for &controller in &self.options.controllers {
                 let rho = fastest_rate(&self.scenario::<N>(controller, k)?);
                 let (horizon, rate) = self.options.timing(rho);
                 let item = Item {

@@ -188,6 +188,16 @@ pub fn flexible_laws() -> Vec<ControllerKind> {
         .collect()
 }
 
+/// The paper's flexible-joint laws and the adaptive law ([`flexible_laws`]), then the
+/// laws its conclusion points to ([`ControllerKind::CONCLUSION`]): what the robustness
+/// matrix compares.
+pub fn compared_laws() -> Vec<ControllerKind> {
+    flexible_laws()
+        .into_iter()
+        .chain(ControllerKind::CONCLUSION)
+        .collect()
+}
+
 /// Least-squares slope of log y against log x over the points with y > 0: the growth
 /// exponent of y ∝ x^p.
 pub fn log_slope(points: &[(f64, f64)]) -> Option<f64> {

@@ -32,7 +32,8 @@ pub struct Options {
     pub duration: f64,
     /// Seed of the noise. Default 1.
     pub seed: u64,
-    /// The laws. Default: the rigid baseline and every flexible law.
+    /// The laws. Default: the rigid baseline, the paper's five flexible laws and the three
+    /// of its conclusion.
     pub controllers: Vec<ControllerKind>,
 }
 
@@ -43,7 +44,10 @@ impl Default for Options {
             rate: 1000.0,
             duration: 10.0,
             seed: 1,
-            controllers: super::paper::controllers(),
+            controllers: super::paper::controllers()
+                .into_iter()
+                .chain(ControllerKind::CONCLUSION)
+                .collect(),
         }
     }
 }

@@ -30,7 +30,8 @@ pub struct Options {
     pub rate: f64,
     /// Simulated time per run, s. Default 10.
     pub duration: f64,
-    /// The laws. Default: the paper's five flexible laws and the adaptive law (50). The
+    /// The laws. Default: the paper's five flexible laws, the adaptive law (50) and the
+    /// three laws of its conclusion (composite, Tomei, DLR). The
     /// rigid baseline has no nominal run here: on MuJoCo it drives the flexible arm (and
     /// diverges, non-collocated), while its analytic side is the rigid robot.
     pub controllers: Vec<ControllerKind>,
@@ -43,7 +44,7 @@ impl Default for Options {
             parameter_errors: vec![0.5, -0.5],
             rate: 1000.0,
             duration: 10.0,
-            controllers: super::flexible_laws(),
+            controllers: super::compared_laws(),
         }
     }
 }

@@ -34,7 +34,8 @@ pub struct Options {
     pub tolerance: f64,
     /// Rates of the error scan per decade (0: no scan). Default 3.
     pub scan_per_decade: usize,
-    /// The laws. Default: the rigid baseline and every flexible law.
+    /// The laws. Default: the rigid baseline, the paper's five flexible laws and the three
+    /// of its conclusion.
     pub controllers: Vec<ControllerKind>,
 }
 
@@ -49,6 +50,7 @@ impl Default for Options {
             scan_per_decade: 3,
             controllers: std::iter::once(ControllerKind::SlotineLi)
                 .chain(paper_order())
+                .chain(ControllerKind::CONCLUSION)
                 .collect(),
         }
     }
