@@ -198,3 +198,35 @@ fn the_conclusions_laws_stay_bounded_as_the_joints_stiffen() {
         );
     }
 }
+
+/// The sampled-data study judges each law against its own continuous-time error: the
+/// composite law ends 10 s at 8.6e-3 rad at set A in continuous time, above the 1e-3
+/// tolerance, and would otherwise "never converge". With its limit (twice that error) its
+/// lowest rate is found, and Tomei's law at the stiff set (1.8e-3 rad) needs less than
+/// 300 Hz.
+#[test]
+fn the_sampling_study_finds_the_rates_of_the_conclusions_laws() {
+    use flexjoint::study::sampling::{self, Threshold};
+    let options = sampling::Options {
+        max_rate: 1e4,
+        steps: 5,
+        scan_per_decade: 0,
+        controllers: vec![ControllerKind::Composite, ControllerKind::Tomei],
+        ..Default::default()
+    };
+    let result = sampling::run(&crate::util::study_setup("conclusion-sampling"), &options).unwrap();
+    let composite = result.law(ControllerKind::Composite, "A").unwrap();
+    assert!(
+        (1.5e-2..2e-2).contains(&composite.limit),
+        "limit {}",
+        composite.limit
+    );
+    assert_eq!(composite.threshold, Threshold::Below(100.0));
+    let tomei = result.law(ControllerKind::Tomei, "B").unwrap();
+    // Near its limit the final error is not monotone in the rate: the default bisection
+    // (8 steps over 100 Hz … 100 kHz) finds 172 Hz, this shorter one 178 … 205 Hz.
+    match tomei.threshold {
+        Threshold::At { rate, .. } => assert!(rate < 300.0, "tomei at B needs {rate} Hz"),
+        ref other => panic!("tomei at B: {other:?}"),
+    }
+}

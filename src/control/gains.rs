@@ -75,12 +75,13 @@ pub struct RegulationGains<const N: usize> {
     pub stiffness: SVector<f64, N>,
     /// Kd (diagonal), N·m·s/rad. Default 5 D_ii(0): the links get damping only through
     /// the springs; of Kd = 1, 2.4 and 5 D_ii(0) on arm.md's arm the largest settles
-    /// fastest at both stiffness sets (|q̃1| ≤ 2e-3 rad 5 s after the move).
+    /// fastest at both stiffness sets (|q̃1| ≤ 3e-3 rad 5 s after the move).
     pub damping: SVector<f64, N>,
     /// J_θ/J of the DLR law's torque feedback: the motor inertia the loop leaves. Any
     /// positive value keeps the energy argument; below 1 the feedback makes the motors
-    /// lighter (faster), 1 is Tomei's law. Default 0.25: the torque feedback gain
-    /// J J_θ⁻¹ − 1 = 3.
+    /// lighter (faster), 1 is Tomei's law. Default 0.75 (torque feedback gain
+    /// J J_θ⁻¹ − 1 = 1/3): the smallest of 0.25, 0.5, 0.75 that survives a 1 kHz
+    /// zero-order hold at arm.md's stiff set (0.25 needs 4 kHz there, 0.5 needs 2 kHz).
     pub inertia_ratio: f64,
 }
 
@@ -172,7 +173,7 @@ impl<const N: usize> Gains<N> {
             regulation: RegulationGains {
                 stiffness: vector("kp", &file.kp, d0.diagonal() * 4.0)?,
                 damping: vector("kd", &file.kd, d0.diagonal() * 5.0)?,
-                inertia_ratio: positive("inertia_ratio", file.inertia_ratio.unwrap_or(0.25))?,
+                inertia_ratio: positive("inertia_ratio", file.inertia_ratio.unwrap_or(0.75))?,
             },
         })
     }

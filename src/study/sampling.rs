@@ -3,7 +3,9 @@
 //! scale, and the tracking error against the rate.
 //!
 //! A run converges when it completes within the divergence bounds and its final
-//! |q̃1| is at most [`Options::tolerance`]. Convergence is taken to be monotone in the
+//! |q̃1| is at most the law's limit: [`Options::tolerance`], or twice the law's own final
+//! |q̃1| in continuous time where that is larger (the composite law's O(K^−½) error, the
+//! set-point laws' slow settling). Convergence is taken to be monotone in the
 //! rate (faster sampling is closer to the continuous law, which converges); the scan
 //! shows where that holds.
 
@@ -118,6 +120,9 @@ pub struct Law {
     pub stiffness: StiffnessSet,
     /// Its lowest converging rate.
     pub threshold: Threshold,
+    /// The largest final |q̃1| that counts as converged for it, rad: the tolerance, or
+    /// twice its final |q̃1| in continuous time if larger.
+    pub limit: f64,
     /// The scan: (rate, row of the run at that rate).
     pub scan: Vec<(f64, Row)>,
 }
@@ -180,37 +185,68 @@ impl Study<'_> {
         ))
     }
 
-    fn converges(&self, row: &Row) -> bool {
-        row.status == "completed" && row.final_error <= self.options.tolerance
+    /// The law's limit: the tolerance, or twice its final |q̃1| in continuous time.
+    fn limit<const N: usize>(
+        &self,
+        controller: ControllerKind,
+        set: &StiffnessSet,
+    ) -> Result<f64, StudyError> {
+        let request = self.setup.request(
+            vec![controller],
+            vec![set.clone()],
+            Timing::paper(Mode::Continuous),
+            self.options.duration,
+        );
+        let outcome = experiment::run(&request.scenario::<N>(controller, set)?, &mut ())?;
+        let own = if outcome.divergence.is_none() {
+            2.0 * outcome.metrics.final_error
+        } else {
+            0.0
+        };
+        Ok(self.options.tolerance.max(own))
     }
 
-    /// Bisection on log(rate) between `min_rate` and `max_rate`.
+    fn converges(row: &Row, limit: f64) -> bool {
+        row.status == "completed" && row.final_error <= limit
+    }
+
+    /// Bisection on log(rate) between `min_rate` and `max_rate`, with the law's limit.
     fn threshold<const N: usize>(
         &self,
         controller: ControllerKind,
         set: &StiffnessSet,
-    ) -> Result<Threshold, StudyError> {
+    ) -> Result<(Threshold, f64), StudyError> {
         let o = self.options;
+        let limit = self.limit::<N>(controller, set)?;
+        let converges = |rate: f64| -> Result<bool, StudyError> {
+            Ok(Self::converges(
+                &self.probe::<N>(controller, set, rate)?,
+                limit,
+            ))
+        };
         let (mut lo, mut hi) = (o.min_rate, o.max_rate);
-        if self.converges(&self.probe::<N>(controller, set, lo)?) {
-            return Ok(Threshold::Below(lo));
+        if converges(lo)? {
+            return Ok((Threshold::Below(lo), limit));
         }
         let mut hi_converges = false;
         for _ in 0..o.steps {
             let mid = (lo * hi).sqrt();
-            if self.converges(&self.probe::<N>(controller, set, mid)?) {
+            if converges(mid)? {
                 (hi, hi_converges) = (mid, true);
             } else {
                 lo = mid;
             }
         }
-        if !hi_converges && !self.converges(&self.probe::<N>(controller, set, hi)?) {
-            return Ok(Threshold::Above(hi));
+        if !hi_converges && !converges(hi)? {
+            return Ok((Threshold::Above(hi), limit));
         }
-        Ok(Threshold::At {
-            rate: hi,
-            below: lo,
-        })
+        Ok((
+            Threshold::At {
+                rate: hi,
+                below: lo,
+            },
+            limit,
+        ))
     }
 }
 
@@ -237,7 +273,7 @@ impl ForDof for Study<'_> {
             })
             .collect();
         enum Done {
-            Threshold(Threshold),
+            Threshold((Threshold, f64)),
             Scan(f64, Box<Row>),
         }
         let done = self.setup.parallel("sampling", &tasks, |task| match *task {
@@ -249,10 +285,11 @@ impl ForDof for Study<'_> {
         let mut laws: Vec<Law> = Vec::new();
         for (task, result) in tasks.iter().zip(done) {
             match (task, result?) {
-                (Task::Threshold(c, s), Done::Threshold(threshold)) => laws.push(Law {
+                (Task::Threshold(c, s), Done::Threshold((threshold, limit))) => laws.push(Law {
                     controller: *c,
                     stiffness: (*s).clone(),
                     threshold,
+                    limit,
                     scan: Vec::new(),
                 }),
                 (Task::Scan(..), Done::Scan(rate, row)) => laws
@@ -281,13 +318,19 @@ impl Sampling {
     /// Writes `sampling.png`, `sampling.md` and `sampling.csv` into the study's folder.
     pub fn write(&self, setup: &Setup) -> Result<Vec<PathBuf>, StudyError> {
         let o = &self.options;
-        let mut thresholds =
-            Table::new(&["controller", "equation", "K", "lowest converging rate (Hz)"]);
+        let mut thresholds = Table::new(&[
+            "controller",
+            "equation",
+            "K",
+            "limit on final |q̃1| (rad)",
+            "lowest converging rate (Hz)",
+        ]);
         for l in &self.laws {
             thresholds.push(vec![
                 l.controller.name().into(),
                 l.controller.equation().into(),
                 figures::diag(&l.stiffness.stiffness),
+                sci(l.limit),
                 l.threshold.describe(),
             ]);
         }
@@ -322,7 +365,7 @@ impl Sampling {
                 "# Sampled-data control: the lowest zero-order-hold rate\n\n\
                  Each law under a zero-order hold at the control rate, plant by RK4 in steps of at most 1 ms, \
                  {} s from arm.md's start. Converged: the run completes within the divergence bounds and its final \
-                 |q̃1| ≤ {} rad. Bisection on log(rate) over {} … {} Hz, {} steps.\n\n\
+                 |q̃1| ≤ the law's limit: {} rad, or twice its final |q̃1| in continuous time where that is larger. Bisection on log(rate) over {} … {} Hz, {} steps.\n\n\
                  ## Lowest converging rate\n\n{}\n## Tracking error against the rate\n\n{}",
                 o.duration,
                 o.tolerance,
