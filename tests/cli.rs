@@ -152,7 +152,7 @@ fn a_campaign_with_a_divergence_reports_it_and_goes_on() {
     assert_eq!(run.code, 0, "{}", run.stderr);
     let rows: serde_json::Value = serde_json::from_str(&run.stdout).unwrap();
     let rows = rows.as_array().unwrap();
-    assert_eq!(rows.len(), 7);
+    assert_eq!(rows.len(), 10);
     let diverged: Vec<&str> = rows
         .iter()
         .filter(|r| !r["diverged_at"].is_null())
@@ -166,7 +166,7 @@ fn a_campaign_with_a_divergence_reports_it_and_goes_on() {
 fn bad_command_lines_get_one_line_errors() {
     assert_eq!(
         error_of(&["--controller", "pid"], 1),
-        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
+        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping, composite, tomei, dlr)"
     );
     let engine = error_of(&["--engine", "bullet"], 2);
     assert!(
@@ -195,7 +195,7 @@ fn bad_command_lines_get_one_line_errors() {
     );
     assert_eq!(
         error_of(&["--csv", "x.csv"], 1),
-        "flexjoint: --csv needs a single --controller, got 7"
+        "flexjoint: --csv needs a single --controller, got 10"
     );
 }
 
@@ -241,7 +241,7 @@ fn bad_study_options_get_one_line_errors() {
     );
     assert_eq!(
         error_of(&["noise", "--controller", "pid"], 1),
-        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
+        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping, composite, tomei, dlr)"
     );
     assert_eq!(
         error_of(&["robustness", "--effects", "wind"], 1),

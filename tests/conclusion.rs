@@ -230,3 +230,22 @@ fn the_sampling_study_finds_the_rates_of_the_conclusions_laws() {
         ref other => panic!("tomei at B: {other:?}"),
     }
 }
+
+/// Tomei's condition in the vertical plane: with gravity the potential of V needs Kp
+/// (through the springs) to dominate ∂g/∂q. The defaults (sized for the horizontal
+/// plane) do not, and the links come to rest at another critical point, more than 1 rad
+/// off; with Kp = diag(5, 2) they reach the set point. V(t) − V(0) = ∫V̇ holds in both
+/// cases, gravity terms and the moving set point's ∂V/∂t included.
+#[test]
+fn tomei_regulates_against_gravity_only_when_kp_dominates_it() {
+    let (robot, mut gains) = arm2(&SETS[1], Plane::Vertical);
+    let (_, stuck) = run(&robot, &gains, ControllerKind::Tomei);
+    assert!(stuck > 1.0, "|q̃1(10 s)| = {stuck} with the default gains");
+    gains.regulation.stiffness = V::new(5.0, 2.0);
+    gains.regulation.damping = V::new(2.0, 0.5);
+    let (_, converged) = run(&robot, &gains, ControllerKind::Tomei);
+    assert!(
+        converged < 1e-3,
+        "|q̃1(10 s)| = {converged:e} with Kp = diag(5, 2)"
+    );
+}

@@ -649,7 +649,7 @@ fn issue14_the_default_job_runs_outside_the_repository() {
 fn issue14_runs_past_the_stated_limits_are_refused_before_they_start() {
     assert_eq!(
         error_of(&["--duration", "1e5"], 1),
-        "flexjoint: the runs would take 1400000014 samples (14 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
+        "flexjoint: the runs would take 2000000020 samples (20 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
     );
     assert_eq!(
         error_of(&["--effect", "delay=10000000000"], 1),
@@ -661,7 +661,7 @@ fn issue14_runs_past_the_stated_limits_are_refused_before_they_start() {
     );
     assert_eq!(
         error_of(&["robustness", "--duration", "1e5"], 1),
-        "flexjoint: the runs would take 2400000024 samples (24 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
+        "flexjoint: the runs would take 3600000036 samples (36 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
     );
 }
 
