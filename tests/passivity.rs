@@ -109,3 +109,20 @@ fn a_block_with_its_sign_flipped_fails() {
         );
     }
 }
+
+#[test]
+fn bad_passivity_options_get_one_line_errors() {
+    use crate::util::error_of;
+    assert_eq!(
+        error_of(&["passivity", "--starts", "0"], 1),
+        "flexjoint: --starts must be at least 1"
+    );
+    assert!(
+        error_of(&["passivity", "--effects", "wind"], 1)
+            .starts_with("flexjoint: unknown effect 'wind' (expected one of ")
+    );
+    assert_eq!(
+        error_of(&["passivity", "--effects", "friction,friction"], 1),
+        error_of(&["robustness", "--effects", "friction,friction"], 1)
+    );
+}
