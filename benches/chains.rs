@@ -43,6 +43,7 @@ impl<const N: usize> Subject<N> {
             .unwrap();
         let gains = Gains::new(&robot, &description.gains).unwrap();
         let reference = Reference::Sinusoid {
+            center: SVector::zeros(),
             amplitude: SVector::repeat(0.3),
             frequency: SVector::from_fn(|i, _| 1.0 + 0.2 * i as f64),
         };

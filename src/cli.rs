@@ -17,6 +17,7 @@ use flexjoint::engine::continuous::{Integrator, Method};
 use flexjoint::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
 use flexjoint::experiment::{Mode, Progress, Stop, Timing};
 use flexjoint::report::{self, number};
+use flexjoint::robot::meshes::PackagePath;
 use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, Plane};
 use flexjoint::study::{self, Setup};
@@ -57,6 +58,10 @@ struct StudyArgs {
     /// same as models/arm2.toml].
     #[arg(long, value_name = "TOML")]
     model: Option<PathBuf>,
+    /// Where `package://` mesh URIs are looked up, before ROS_PACKAGE_PATH and the URDF's
+    /// folder (repeatable).
+    #[arg(long, value_name = "DIR")]
+    package_path: Vec<PathBuf>,
     /// The most samples a campaign of the study may take (over its runs and engines).
     #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_SAMPLES)]
     max_samples: f64,
@@ -176,6 +181,10 @@ struct MjcfArgs {
     /// Robot description: a TOML file beside its URDF.
     #[arg(long, value_name = "TOML", default_value = "models/arm2.toml")]
     model: PathBuf,
+    /// Where `package://` mesh URIs are looked up, before ROS_PACKAGE_PATH and the URDF's
+    /// folder (repeatable).
+    #[arg(long, value_name = "DIR")]
+    package_path: Vec<PathBuf>,
     /// Write only this variant.
     #[arg(long, value_enum)]
     variant: Option<VariantArg>,
@@ -248,6 +257,10 @@ struct RunArgs {
     /// same as models/arm2.toml].
     #[arg(long, value_name = "TOML")]
     model: Option<PathBuf>,
+    /// Where `package://` mesh URIs are looked up, before ROS_PACKAGE_PATH and the URDF's
+    /// folder (repeatable).
+    #[arg(long, value_name = "DIR")]
+    package_path: Vec<PathBuf>,
     /// Simulator.
     #[arg(long, value_enum, default_value_t = EngineArg::Analytic)]
     engine: EngineArg,
@@ -295,8 +308,8 @@ struct RunArgs {
     #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_SAMPLES)]
     max_samples: f64,
     /// Unmodelled effect NAME[=VALUE] on the MuJoCo side (repeatable): damping, friction,
-    /// coupling, stiffness, rotor-inertia, payload (model effects); saturation, noise,
-    /// delay (loop effects, also on --engine analytic).
+    /// coupling, stiffness, rotor-inertia, payload, joint-limits (model effects);
+    /// saturation, noise, delay (loop effects, also on --engine analytic).
     #[arg(long = "effect", value_name = "NAME[=VALUE]")]
     effects: Vec<String>,
     /// Seed of the measurement noise.
@@ -350,7 +363,7 @@ impl StudyArgs {
     /// place) before anything runs.
     fn setup(self, study: &str) -> anyhow::Result<Setup> {
         positive("--max-samples", self.max_samples)?;
-        let description = load_model(self.model.as_deref())?;
+        let description = load_model(self.model.as_deref(), &self.package_path)?;
         let setup = Setup {
             description,
             plane: plane(self.plane),
@@ -369,12 +382,17 @@ impl StudyArgs {
     }
 }
 
-/// The robot: the TOML at `path`, or the built-in arm.
-fn load_model(path: Option<&Path>) -> anyhow::Result<Description> {
-    Ok(match path {
-        Some(path) => Description::load(path)?,
+/// The robot: the TOML at `path` (meshes looked up in `packages` first), or the built-in
+/// arm; what loading noticed goes to stderr, a line each.
+fn load_model(path: Option<&Path>, packages: &[PathBuf]) -> anyhow::Result<Description> {
+    let description = match path {
+        Some(path) => Description::load_with(path, &PackagePath::new(packages))?,
         None => Description::builtin()?,
-    })
+    };
+    for warning in &description.warnings {
+        say(&format!("flexjoint: warning: {warning}"));
+    }
+    Ok(description)
 }
 
 /// Writes one line to standard error (a closed stderr is ignored: there is nowhere left
@@ -584,7 +602,7 @@ fn plane(arg: PlaneArg) -> Plane {
 }
 
 fn mjcf(args: MjcfArgs) -> anyhow::Result<ExitCode> {
-    let description = Description::load(&args.model)?;
+    let description = load_model(Some(&args.model), &args.package_path)?;
     let mut text = String::new();
     let variants = match args.variant {
         None => Variant::ALL.to_vec(),
@@ -689,7 +707,7 @@ impl RunArgs {
             bail!("--step-budget must be at least 1, got 0");
         }
         parameter_error(self.parameter_error)?;
-        let description = load_model(self.model.as_deref())?;
+        let description = load_model(self.model.as_deref(), &self.package_path)?;
         let controllers = parse_controllers(&self.controller)?;
         let stiffness_sets: Vec<_> = if self.stiffness.is_empty() {
             description.default_stiffness_sets()

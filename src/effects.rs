@@ -49,6 +49,10 @@ pub enum Effect {
     /// The torque reaches the plant this many control periods late (zero before the
     /// first one arrives). Default 1.
     Delay(usize),
+    /// MuJoCo enforces the URDF's joint limits on the link hinges (the generated MJCF
+    /// carries them as ranges, not enforced otherwise). A constraint of the robot, not a
+    /// perturbation: the robustness study's `all` leaves it out.
+    JointLimits,
 }
 
 /// Why an effect could not be parsed.
@@ -77,7 +81,7 @@ pub enum EffectError {
 
 impl Effect {
     /// The names, in documentation order.
-    pub const NAMES: [&'static str; 9] = [
+    pub const NAMES: [&'static str; 10] = [
         "damping",
         "friction",
         "coupling",
@@ -87,13 +91,15 @@ impl Effect {
         "saturation",
         "noise",
         "delay",
+        "joint-limits",
     ];
 
-    /// Every effect at its default strength.
+    /// Every perturbation at its default strength (all effects but `joint-limits`).
     pub fn defaults() -> Vec<Effect> {
         Effect::NAMES
             .iter()
             .map(|n| Effect::parse(n).expect("the names parse"))
+            .filter(|e| *e != Effect::JointLimits)
             .collect()
     }
 
@@ -129,11 +135,16 @@ impl Effect {
             "friction" => {
                 Effect::Friction(number("friction", 0.005, "expected N·m ≥ 0", non_negative)?)
             }
-            "coupling" => match value {
-                None => Effect::Coupling,
+            "coupling" | "joint-limits" => match value {
+                None if name == "coupling" => Effect::Coupling,
+                None => Effect::JointLimits,
                 Some(v) => {
                     return Err(EffectError::Value {
-                        name: "coupling",
+                        name: if name == "coupling" {
+                            "coupling"
+                        } else {
+                            "joint-limits"
+                        },
                         reason: "takes no value",
                         value: v.into(),
                     });
@@ -182,13 +193,14 @@ impl Effect {
             Effect::Saturation(_) => "saturation",
             Effect::Noise(_) => "noise",
             Effect::Delay(_) => "delay",
+            Effect::JointLimits => "joint-limits",
         }
     }
 
     /// `NAME=VALUE`, as on the command line.
     pub fn label(&self) -> String {
         match self {
-            Effect::Coupling => "coupling".into(),
+            Effect::Coupling | Effect::JointLimits => self.name().into(),
             Effect::Delay(k) => format!("delay={k}"),
             Effect::Damping(v)
             | Effect::Friction(v)

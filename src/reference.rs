@@ -39,8 +39,10 @@ impl<const N: usize> Jet<N> {
 /// A desired trajectory of the links.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Reference<const N: usize> {
-    /// q1d,i(t) = a_i sin(ω_i t): the paper-style trajectory of arm.md.
+    /// q1d,i(t) = c_i + a_i sin(ω_i t): the paper-style trajectory of arm.md (c = 0).
     Sinusoid {
+        /// Centres c_i, rad.
+        center: SVector<f64, N>,
         /// Amplitudes a_i, rad.
         amplitude: SVector<f64, N>,
         /// Angular frequencies ω_i, rad/s.
@@ -83,6 +85,7 @@ impl<const N: usize> Reference<N> {
     /// frequencies 1, 1.5, 2, … rad/s (for n = 2: q1d = [0.5 sin t, 0.4 sin 1.5t]).
     pub fn paper() -> Reference<N> {
         Reference::Sinusoid {
+            center: SVector::zeros(),
             amplitude: SVector::from_fn(|i, _| (0.5 - 0.1 * i as f64).max(0.1)),
             frequency: SVector::from_fn(|i, _| 1.0 + 0.5 * i as f64),
         }
@@ -101,6 +104,19 @@ impl<const N: usize> Reference<N> {
         }
     }
 
+    /// The same trajectory shifted by `offset` (a robot whose zero is outside its joint
+    /// limits moves about another centre).
+    pub fn about(mut self, offset: &SVector<f64, N>) -> Reference<N> {
+        match &mut self {
+            Reference::Sinusoid { center, .. } => *center += offset,
+            Reference::RestToRest { start, goal, .. } => {
+                *start += offset;
+                *goal += offset;
+            }
+        }
+        self
+    }
+
     /// Short name for reports.
     pub fn name(&self) -> &'static str {
         match self {
@@ -113,6 +129,7 @@ impl<const N: usize> Reference<N> {
     pub fn jet(&self, t: f64) -> Jet<N> {
         match self {
             Reference::Sinusoid {
+                center,
                 amplitude,
                 frequency,
             } => Jet {
@@ -120,9 +137,10 @@ impl<const N: usize> Reference<N> {
                     SVector::from_fn(|i, _| {
                         let w = frequency[i];
                         // d^k/dt^k sin(ωt) = ω^k sin(ωt + kπ/2)
-                        amplitude[i]
+                        let wave = amplitude[i]
                             * w.powi(k as i32)
-                            * (w * t + k as f64 * std::f64::consts::FRAC_PI_2).sin()
+                            * (w * t + k as f64 * std::f64::consts::FRAC_PI_2).sin();
+                        if k == 0 { center[i] + wave } else { wave }
                     })
                 }),
             },

@@ -144,7 +144,14 @@ impl<const N: usize> MujocoEngine<N> {
     ) -> Result<MujocoEngine<N>, MujocoError> {
         check_runtime()?;
         let path = setup.path;
-        let mut model = MjModel::from_xml_string(xml).map_err(|e| MujocoError::Load {
+        // The text is filed under its own path, so that MuJoCo resolves the mesh files the
+        // MJCF names relative to its folder (they are read from disk).
+        let mut vfs = mujoco_rs::wrappers::mj_auxiliary::MjVfs::new();
+        let model = vfs
+            .add_from_buffer(path, xml.as_bytes())
+            .map_err(|e| MjModelError::LoadFailed(format!("{e:?}")))
+            .and_then(|()| MjModel::from_xml_vfs(path, &vfs));
+        let mut model = model.map_err(|e| MujocoError::Load {
             path: path.into(),
             message: match e {
                 MjModelError::LoadFailed(message) => {
@@ -355,6 +362,14 @@ fn apply_effects<const N: usize>(
                 Effect::Payload(mass) if i + 1 == N => {
                     let body = model.dof_bodyid()[link.dof] as usize;
                     add_payload(model, body, mass)
+                }
+                // The MJCF carries each limited joint's range; only the flag is off.
+                Effect::JointLimits => {
+                    let joint = model.dof_jntid()[link.dof] as usize;
+                    let [lower, upper] = model.jnt_range()[joint];
+                    if upper > lower {
+                        model.jnt_limited_mut()[joint] = true;
+                    }
                 }
                 _ => {}
             }

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use nalgebra::SVector;
 use rayon::prelude::*;
 
 use super::record::{Tee, Trace};
@@ -291,14 +292,20 @@ impl Request {
         let reference = match self.reference {
             ReferenceKind::Sinusoid => Reference::paper(),
             ReferenceKind::RestToRest => Reference::rest_to_rest(self.duration / 2.0),
-        };
+        }
+        .about(&SVector::from_column_slice(
+            &self.description.reference_center,
+        ));
+        let start = Scenario::paper_start(&plant, &reference);
+        self.description
+            .check_limits(&reference, &start.q1, self.duration)?;
         let model = plant.with_link_scale(1.0 + self.parameter_error);
         // A law that does not fit the robot says so here, before any run builds it.
         controller
             .fits(&model, &gains)
             .map_err(|e| CampaignError::Options(format!("{}: {e}", controller.name())))?;
         Ok(Scenario {
-            start: Scenario::paper_start(&plant, &reference),
+            start,
             model,
             plant,
             gains,

@@ -16,8 +16,8 @@
 //! base) onto −z of the root.
 
 use foxglove::messages::{
-    Color, CubePrimitive, CylinderPrimitive, FrameTransform, Pose, Quaternion, SceneEntity,
-    SpherePrimitive, TextPrimitive, Timestamp, Vector3,
+    Color, CubePrimitive, CylinderPrimitive, FrameTransform, ModelPrimitive, Pose, Quaternion,
+    SceneEntity, SpherePrimitive, TextPrimitive, Timestamp, Vector3,
 };
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion};
 
@@ -248,13 +248,13 @@ fn add_shape(e: &mut SceneEntity, v: &Visual, alpha: f64) {
         b,
         a: a * alpha,
     });
-    match v.shape {
-        Shape::Box([x, y, z]) => e.cubes.push(CubePrimitive {
+    match &v.shape {
+        &Shape::Box([x, y, z]) => e.cubes.push(CubePrimitive {
             pose,
             size: Some(Vector3 { x, y, z }),
             color,
         }),
-        Shape::Cylinder { radius, length } => e.cylinders.push(CylinderPrimitive {
+        &Shape::Cylinder { radius, length } => e.cylinders.push(CylinderPrimitive {
             pose,
             size: Some(Vector3 {
                 x: 2.0 * radius,
@@ -265,7 +265,7 @@ fn add_shape(e: &mut SceneEntity, v: &Visual, alpha: f64) {
             top_scale: 1.0,
             color,
         }),
-        Shape::Sphere(radius) => e.spheres.push(SpherePrimitive {
+        &Shape::Sphere(radius) => e.spheres.push(SpherePrimitive {
             pose,
             size: Some(Vector3 {
                 x: 2.0 * radius,
@@ -274,5 +274,31 @@ fn add_shape(e: &mut SceneEntity, v: &Visual, alpha: f64) {
             }),
             color,
         }),
+        // By file URL: embedding would repeat the mesh in every scene update (one per
+        // second per arm). A COLLADA file keeps its own materials unless the arm is
+        // drawn translucent.
+        Shape::Mesh {
+            file,
+            format,
+            scale,
+        } => e.models.push(ModelPrimitive {
+            pose,
+            scale: Some(Vector3 {
+                x: scale[0],
+                y: scale[1],
+                z: scale[2],
+            }),
+            color,
+            override_color: !format.has_materials() || alpha < 1.0,
+            url: file_url(file),
+            media_type: format.media_type().into(),
+            data: Default::default(),
+        }),
     }
+}
+
+/// `file://` and the absolute path of `file`.
+pub fn file_url(file: &std::path::Path) -> String {
+    let absolute = std::fs::canonicalize(file).unwrap_or_else(|_| file.into());
+    format!("file://{}", absolute.display())
 }

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Matrix3, Rotation3, SVector, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
+use super::meshes::{self, MeshFormat, PackagePath};
 use super::{Chain, FlexibleJointRobot, Link};
 
 /// Standard gravity, m/s².
@@ -56,8 +57,10 @@ pub enum ModelError {
         /// The root links found (none, or several).
         found: String,
     },
-    /// A link has more than one child joint.
-    #[error("link '{link}' has {children} child joints: only serial chains are supported")]
+    /// A link has more than one child joint and the TOML names no tip link.
+    #[error(
+        "link '{link}' has {children} child joints: only serial chains are supported (name base_link and tip_link in the TOML to pick one)"
+    )]
     Branch {
         /// The link.
         link: String,
@@ -181,6 +184,54 @@ pub enum ModelError {
         /// The name.
         name: String,
     },
+    /// A link the TOML names that the URDF does not have.
+    #[error("{path}: {key} '{name}' is not a link of the URDF")]
+    UnknownLink {
+        /// The TOML file.
+        path: PathBuf,
+        /// `base_link` or `tip_link`.
+        key: &'static str,
+        /// The name given.
+        name: String,
+    },
+    /// A tip link that does not hang below the base link.
+    #[error("{path}: tip_link '{tip}' is not below base_link '{base}'")]
+    NotBelow {
+        /// The TOML file.
+        path: PathBuf,
+        /// The tip.
+        tip: String,
+        /// The base.
+        base: String,
+    },
+    /// A `[locked]` entry that is not a movable joint off the chain.
+    #[error("{path}: [locked] joint '{name}' {reason}")]
+    Locked {
+        /// The TOML file.
+        path: PathBuf,
+        /// The joint named.
+        name: String,
+        /// Why it cannot be locked.
+        reason: &'static str,
+    },
+    /// A desired trajectory (or the start) outside a joint's limits.
+    #[error(
+        "joint '{joint}': {what} reaches {value:.4} rad at t = {time:.3} s, outside its limits [{lower}, {upper}] rad"
+    )]
+    OutsideLimits {
+        /// The joint.
+        joint: String,
+        /// "the reference" or "the start".
+        what: &'static str,
+        /// The angle, rad.
+        value: f64,
+        /// When, s.
+        time: f64,
+        /// Lower limit, rad.
+        lower: f64,
+        /// Upper limit, rad.
+        upper: f64,
+    },
     /// More joints than the harness is compiled for.
     #[error("{path}: {dof} joints; flexjoint supports chains of 1 to {max} joints")]
     TooManyJoints {
@@ -232,8 +283,8 @@ pub struct Visual {
     pub rgba: [f64; 4],
 }
 
-/// Geometric primitives the harness can draw (URDF meshes are skipped).
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Shapes the harness can draw: primitives and mesh files.
+#[derive(Clone, Debug, PartialEq)]
 pub enum Shape {
     /// Full side lengths, m.
     Box([f64; 3]),
@@ -246,6 +297,15 @@ pub enum Shape {
     },
     /// Radius, m.
     Sphere(f64),
+    /// A mesh file, found and checked ([`meshes::check`]).
+    Mesh {
+        /// Where it is on this machine.
+        file: PathBuf,
+        /// Its format.
+        format: MeshFormat,
+        /// Scale along the local axes.
+        scale: [f64; 3],
+    },
 }
 
 /// A named stiffness set, e.g. the paper's K = diag(1, 4).
@@ -290,11 +350,29 @@ pub struct GainFile {
 struct ModelFile {
     name: Option<String>,
     urdf: PathBuf,
+    /// The link the chain starts from (its frame is the base frame) [default: the root].
+    base_link: Option<String>,
+    /// The link the chain ends at [default: the end of the tree, which must be one chain].
+    tip_link: Option<String>,
+    /// Positions of joints off the chain (rad or m) [default 0, clamped into their limits;
+    /// a mimic joint follows the joint it mimics].
+    #[serde(default)]
+    locked: std::collections::BTreeMap<String, f64>,
+    #[serde(default)]
+    reference: ReferenceFile,
     joints: Vec<JointData>,
     #[serde(default)]
     stiffness_sets: Vec<StiffnessSet>,
     #[serde(default)]
     gains: GainFile,
+}
+
+/// The desired trajectory's centre: the sinusoids oscillate about it, the rest-to-rest
+/// move starts from it.
+#[derive(Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReferenceFile {
+    center: Option<Vec<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -337,6 +415,18 @@ pub struct Description {
     pub base_visuals: Vec<Visual>,
     /// Visuals of each moving link, in its frame.
     pub visuals: Vec<Vec<Visual>>,
+    /// What MuJoCo draws of the base: [`Description::base_visuals`] with each mesh MuJoCo
+    /// cannot read (COLLADA) replaced by the collision shapes of its link.
+    pub mujoco_base_visuals: Vec<Visual>,
+    /// What MuJoCo draws of each moving link, likewise.
+    pub mujoco_visuals: Vec<Vec<Visual>>,
+    /// Joint limits [lower, upper] of each chain joint, rad (none for continuous joints).
+    pub limits: Vec<Option<[f64; 2]>>,
+    /// The desired trajectory's centre per joint, rad (TOML `[reference] center`, default 0).
+    pub reference_center: Vec<f64>,
+    /// What loading noticed without refusing the model (meshes not found or not
+    /// readable, drawn as primitives instead): one line each.
+    pub warnings: Vec<String>,
     /// J_i, kg·m².
     pub rotor_inertia: Vec<f64>,
     /// Nominal K_i, N·m/rad (the value written into the MJCF).
@@ -366,19 +456,28 @@ pub const BUILTIN_URDF: &str = include_str!("../../models/arm2.urdf");
 pub const MAX_DOF: usize = 7;
 
 impl Description {
-    /// Loads a model TOML and the URDF it names (relative to the TOML's folder).
+    /// Loads a model TOML and the URDF it names (relative to the TOML's folder), its
+    /// meshes looked up through `ROS_PACKAGE_PATH`.
     pub fn load(model_path: &Path) -> Result<Description, ModelError> {
+        Description::load_with(model_path, &PackagePath::new(&[]))
+    }
+
+    /// Loads a model TOML and its URDF, meshes looked up through `packages`.
+    pub fn load_with(model_path: &Path, packages: &PackagePath) -> Result<Description, ModelError> {
         let model_text = read(model_path)?;
-        Description::parse(model_path, model_text, read)
+        Description::parse(model_path, model_text, read, packages)
     }
 
     /// The default arm (arm.md's planar 2-DOF arm), from the copies of models/arm2.toml
     /// and models/arm2.urdf built into the binary: flexjoint runs the same arm wherever it
     /// is started.
     pub fn builtin() -> Result<Description, ModelError> {
-        let mut d = Description::parse(Path::new("arm2.toml"), BUILTIN_MODEL.into(), |_| {
-            Ok(BUILTIN_URDF.into())
-        })?;
+        let mut d = Description::parse(
+            Path::new("arm2.toml"),
+            BUILTIN_MODEL.into(),
+            |_| Ok(BUILTIN_URDF.into()),
+            &PackagePath::only(&[]),
+        )?;
         d.embedded = true;
         Ok(d)
     }
@@ -388,6 +487,7 @@ impl Description {
         model_path: &Path,
         model_text: String,
         read_urdf: impl FnOnce(&Path) -> Result<String, ModelError>,
+        packages: &PackagePath,
     ) -> Result<Description, ModelError> {
         let file: ModelFile =
             toml::from_str(&model_text).map_err(|e| toml_error(model_path, &model_text, &e))?;
@@ -435,7 +535,14 @@ impl Description {
                 });
             }
         }
-        let tree = walk_chain(&urdf, &urdf_path)?;
+        let mut warnings = Vec::new();
+        let selection = Selection {
+            base: file.base_link.as_deref(),
+            tip: file.tip_link.as_deref(),
+            locked: &file.locked,
+            model_path,
+        };
+        let tree = walk_chain(&urdf, &urdf_path, &selection, packages, &mut warnings)?;
         if tree.links.len() > MAX_DOF {
             return Err(ModelError::TooManyJoints {
                 path: urdf_path,
@@ -480,6 +587,19 @@ impl Description {
             gear_ratio.push(positive(&owner, "gear ratio", data.gear_ratio)?);
         }
         let dof = tree.links.len();
+        let reference_center = match file.reference.center {
+            Some(center) => {
+                if center.len() != dof {
+                    return Err(ModelError::Length {
+                        what: format!("{}: [reference] center", model_path.display()),
+                        expected: dof,
+                        got: center.len(),
+                    });
+                }
+                center
+            }
+            None => vec![0.0; dof],
+        };
         for set in &file.stiffness_sets {
             check_stiffness(
                 &format!("stiffness set '{}'", set.name),
@@ -496,6 +616,11 @@ impl Description {
             links: tree.links,
             base_visuals: tree.base_visuals,
             visuals: tree.visuals,
+            mujoco_base_visuals: tree.mujoco_base_visuals,
+            mujoco_visuals: tree.mujoco_visuals,
+            limits: tree.limits,
+            reference_center,
+            warnings,
             rotor_inertia,
             stiffness,
             rotor_mass,
@@ -561,6 +686,40 @@ impl Description {
                 .join(","),
             stiffness: values,
         })
+    }
+
+    /// Refuses a run whose start `q0` or reference over [0, `duration`] (sampled every
+    /// millisecond, and at the end) leaves a joint's limits.
+    pub fn check_limits<const N: usize>(
+        &self,
+        reference: &crate::reference::Reference<N>,
+        q0: &SVector<f64, N>,
+        duration: f64,
+    ) -> Result<(), ModelError> {
+        let samples = (duration / 1e-3).ceil().max(1.0) as usize;
+        let start = std::iter::once(("the start", 0.0, *q0));
+        let along = (0..=samples).map(|k| {
+            let t = (k as f64 * 1e-3).min(duration);
+            ("the reference", t, *reference.jet(t).position())
+        });
+        for (what, time, q) in start.chain(along) {
+            for (i, limit) in self.limits.iter().enumerate().take(N) {
+                let Some([lower, upper]) = *limit else {
+                    continue;
+                };
+                if !(lower..=upper).contains(&q[i]) {
+                    return Err(ModelError::OutsideLimits {
+                        joint: self.links[i].joint.clone(),
+                        what,
+                        value: q[i],
+                        time,
+                        lower,
+                        upper,
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The robot with `N` joints in the given plane with stiffness K.
@@ -817,14 +976,37 @@ fn isometry(pose: &urdf_rs::Pose) -> Isometry3<f64> {
 
 struct Tree {
     links: Vec<Link>,
+    limits: Vec<Option<[f64; 2]>>,
     base_visuals: Vec<Visual>,
     visuals: Vec<Vec<Visual>>,
+    mujoco_base_visuals: Vec<Visual>,
+    mujoco_visuals: Vec<Vec<Visual>>,
 }
 
-/// Walks the URDF from its root. Fixed joints are folded into the link before them: a
-/// fixed subtree without revolute joints (a sensor, a tool frame) is merged whole, and a
-/// fixed joint that leads on to revolute ones just moves the next joint's frame.
-fn walk_chain(urdf: &urdf_rs::Robot, path: &Path) -> Result<Tree, ModelError> {
+/// What the TOML says of the chain to take from the URDF.
+struct Selection<'a> {
+    base: Option<&'a str>,
+    tip: Option<&'a str>,
+    locked: &'a std::collections::BTreeMap<String, f64>,
+    model_path: &'a Path,
+}
+
+/// Takes the chain of revolute joints between the base and tip links out of the URDF's
+/// tree and folds everything else into it.
+///
+/// Every joint off the chain (fixed, prismatic, mimic, revolute) is locked at its stated
+/// position, so that the whole tree is rigid but for the chain: each link is then carried
+/// by the last chain joint above it on the way to the root (or by the base, fixed to the
+/// world, when there is none), and its mass, inertia and visuals fold into that body at
+/// the pose they have at q = 0. Without a tip link the chain runs from the base down as
+/// long as each link has one child joint that is not a rigid (all-fixed) subtree.
+fn walk_chain(
+    urdf: &urdf_rs::Robot,
+    path: &Path,
+    selection: &Selection,
+    packages: &PackagePath,
+    warnings: &mut Vec<String>,
+) -> Result<Tree, ModelError> {
     let roots: Vec<&urdf_rs::Link> = urdf
         .links
         .iter()
@@ -846,80 +1028,188 @@ fn walk_chain(urdf: &urdf_rs::Robot, path: &Path) -> Result<Tree, ModelError> {
         });
     }
     let walker = Walker { urdf, path };
+    let root = roots[0].name.as_str();
+    let named = |key: &'static str, name: &str| {
+        walker
+            .urdf
+            .links
+            .iter()
+            .find(|l| l.name == name)
+            .map(|l| l.name.as_str())
+            .ok_or_else(|| ModelError::UnknownLink {
+                path: selection.model_path.into(),
+                key,
+                name: name.into(),
+            })
+    };
+    let base = match selection.base {
+        Some(name) => named("base_link", name)?,
+        None => root,
+    };
+    // The joints of the chain, base outwards.
+    let chain: Vec<&urdf_rs::Joint> = match selection.tip {
+        Some(tip) => {
+            let tip = named("tip_link", tip)?;
+            let mut joints = Vec::new();
+            let mut current = tip;
+            while current != base {
+                let Some(joint) = walker.parent_joint(current) else {
+                    return Err(ModelError::NotBelow {
+                        path: selection.model_path.into(),
+                        tip: tip.into(),
+                        base: base.into(),
+                    });
+                };
+                joints.push(joint);
+                current = &joint.parent.link;
+            }
+            joints.reverse();
+            joints
+        }
+        None => {
+            let mut joints = Vec::new();
+            let mut current = base;
+            loop {
+                let onward: Vec<&urdf_rs::Joint> = walker
+                    .children(current)
+                    .into_iter()
+                    .filter(|j| {
+                        j.joint_type != urdf_rs::JointType::Fixed || !walker.is_rigid(&j.child.link)
+                    })
+                    .collect();
+                match onward.as_slice() {
+                    [] => break,
+                    [joint] => {
+                        joints.push(*joint);
+                        current = &joint.child.link;
+                    }
+                    _ => {
+                        return Err(ModelError::Branch {
+                            link: current.into(),
+                            children: onward.len(),
+                        });
+                    }
+                }
+            }
+            joints
+        }
+    };
+    use urdf_rs::JointType as T;
+    for joint in &chain {
+        if !matches!(joint.joint_type, T::Revolute | T::Continuous | T::Fixed) {
+            return Err(ModelError::JointType {
+                joint: joint.name.clone(),
+                kind: format!("{:?}", joint.joint_type).to_lowercase(),
+            });
+        }
+    }
+    let on_chain = |name: &str| chain.iter().any(|j| j.name == name);
+    for (name, &value) in selection.locked {
+        let locked_error = |reason| ModelError::Locked {
+            path: selection.model_path.into(),
+            name: name.clone(),
+            reason,
+        };
+        match urdf.joints.iter().find(|j| &j.name == name) {
+            None => return Err(locked_error("is not a joint of the URDF")),
+            Some(_) if on_chain(name) => return Err(locked_error("is a joint of the chain")),
+            Some(j) if j.joint_type == T::Fixed => return Err(locked_error("is a fixed joint")),
+            Some(_) if !value.is_finite() => return Err(locked_error("must be a finite number")),
+            Some(_) => {}
+        }
+    }
+    // Every link's pose in the root frame, chain joints at 0 and the others locked.
+    let mut poses: std::collections::HashMap<&str, Isometry3<f64>> =
+        [(root, Isometry3::identity())].into();
+    let mut stack = vec![root];
+    while let Some(link) = stack.pop() {
+        let pose = poses[link];
+        for joint in walker.children(link) {
+            let position = if on_chain(&joint.name) {
+                0.0
+            } else {
+                locked_position(joint, selection.locked)
+            };
+            let motion = joint_motion(joint, position)?;
+            walker.link(&joint.child.link, &joint.name)?;
+            poses.insert(&joint.child.link, pose * isometry(&joint.origin) * motion);
+            stack.push(&joint.child.link);
+        }
+    }
+    // The body that carries each link: the last revolute chain joint above it, or the base.
+    let revolute: Vec<&urdf_rs::Joint> = chain
+        .iter()
+        .copied()
+        .filter(|j| j.joint_type != T::Fixed)
+        .collect();
+    let carrier = |link: &str| -> Option<usize> {
+        let mut current = link;
+        loop {
+            if let Some(i) = revolute.iter().position(|j| j.child.link == current) {
+                return Some(i);
+            }
+            if current == base {
+                return None;
+            }
+            current = &walker.parent_joint(current)?.parent.link;
+        }
+    };
+    let frame = |body: Option<usize>| poses[body.map_or(base, |i| revolute[i].child.link.as_str())];
     let mut tree = Tree {
         links: Vec::new(),
+        limits: Vec::new(),
         base_visuals: Vec::new(),
-        visuals: Vec::new(),
+        visuals: vec![Vec::new(); revolute.len()],
+        mujoco_base_visuals: Vec::new(),
+        mujoco_visuals: vec![Vec::new(); revolute.len()],
     };
-    // The base collects what is rigidly fixed to the world; its mass plays no part.
-    let mut base = Body::EMPTY;
-    let mut bodies: Vec<Body> = Vec::new();
-    let mut current = roots[0];
-    // Pose of `current` in the frame of the last revolute link (or of the base).
-    let mut pose = Isometry3::identity();
-    loop {
-        let (body, visuals) = match bodies.last_mut() {
-            Some(body) => (
-                body,
-                tree.visuals.last_mut().expect("one visual list per body"),
-            ),
-            None => (&mut base, &mut tree.base_visuals),
-        };
-        walker.fold(current, &pose, body, visuals)?;
-        let onward: Vec<&urdf_rs::Joint> = walker
-            .children(current)
-            .into_iter()
-            .filter(|j| {
-                j.joint_type != urdf_rs::JointType::Fixed || !walker.is_rigid(&j.child.link)
-            })
-            .collect();
-        let joint = match onward.as_slice() {
-            [] => break,
-            [joint] => *joint,
-            _ => {
-                return Err(ModelError::Branch {
-                    link: current.name.clone(),
-                    children: onward.len(),
-                });
-            }
-        };
-        let child = walker.link(&joint.child.link, &joint.name)?;
-        use urdf_rs::JointType as T;
-        match joint.joint_type {
-            T::Fixed => pose *= isometry(&joint.origin),
-            T::Revolute | T::Continuous => {
-                let origin = pose * isometry(&joint.origin);
-                let axis = Vector3::from(joint.axis.xyz.0);
-                if axis.norm() == 0.0 {
-                    return Err(ModelError::ZeroAxis {
-                        joint: joint.name.clone(),
-                    });
-                }
-                pose = Isometry3::identity();
-                bodies.push(Body::EMPTY);
-                tree.visuals.push(Vec::new());
-                tree.links.push(Link {
-                    joint: joint.name.clone(),
-                    name: child.name.clone(),
-                    origin_rotation: *Rotation3::from(origin.rotation).matrix(),
-                    origin_translation: origin.translation.vector,
-                    axis: axis.normalize(),
-                    mass: 0.0,
-                    com: Vector3::zeros(),
-                    inertia: Matrix3::zeros(),
-                });
-            }
-            ref other => {
-                return Err(ModelError::JointType {
-                    joint: joint.name.clone(),
-                    kind: format!("{other:?}").to_lowercase(),
-                });
-            }
+    for (i, joint) in revolute.iter().enumerate() {
+        let parent = &joint.parent.link;
+        let origin =
+            frame(carrier(parent)).inverse() * poses[parent.as_str()] * isometry(&joint.origin);
+        let axis = Vector3::from(joint.axis.xyz.0);
+        if axis.norm() == 0.0 {
+            return Err(ModelError::ZeroAxis {
+                joint: joint.name.clone(),
+            });
         }
-        current = child;
+        let limit = &joint.limit;
+        tree.limits.push(
+            (joint.joint_type == T::Revolute && limit.upper > limit.lower)
+                .then_some([limit.lower, limit.upper]),
+        );
+        tree.links.push(Link {
+            joint: joint.name.clone(),
+            name: revolute[i].child.link.clone(),
+            origin_rotation: *Rotation3::from(origin.rotation).matrix(),
+            origin_translation: origin.translation.vector,
+            axis: axis.normalize(),
+            mass: 0.0,
+            com: Vector3::zeros(),
+            inertia: Matrix3::zeros(),
+        });
     }
     if tree.links.is_empty() {
         return Err(ModelError::NoJoint { path: path.into() });
+    }
+    // The base collects what is rigidly fixed to the world; its mass plays no part.
+    let mut bodies = vec![Body::EMPTY; revolute.len()];
+    let urdf_dir = path.parent().unwrap_or(Path::new("."));
+    for link in &urdf.links {
+        let body = carrier(&link.name);
+        let pose = frame(body).inverse() * poses[link.name.as_str()];
+        let drawn = visuals_of(link, &pose, urdf_dir, packages, path, warnings);
+        match body {
+            Some(i) => {
+                bodies[i] = bodies[i].merge(Body::from_urdf(&link.inertial, &pose));
+                tree.visuals[i].extend(drawn.scene);
+                tree.mujoco_visuals[i].extend(drawn.mujoco);
+            }
+            None => {
+                tree.base_visuals.extend(drawn.scene);
+                tree.mujoco_base_visuals.extend(drawn.mujoco);
+            }
+        }
     }
     for (link, body) in tree.links.iter_mut().zip(bodies) {
         check_inertia(&link.name, &body)?;
@@ -930,6 +1220,54 @@ fn walk_chain(urdf: &urdf_rs::Robot, path: &Path) -> Result<Tree, ModelError> {
     Ok(tree)
 }
 
+/// The position of a joint off the chain: stated in `[locked]`, else that of the joint
+/// it mimics (multiplier × position + offset), else 0; clamped into its limits.
+fn locked_position(
+    joint: &urdf_rs::Joint,
+    locked: &std::collections::BTreeMap<String, f64>,
+) -> f64 {
+    let stated = locked.get(&joint.name).copied().or_else(|| {
+        let mimic = joint.mimic.as_ref()?;
+        let leader = locked.get(&mimic.joint).copied().unwrap_or(0.0);
+        Some(mimic.multiplier.unwrap_or(1.0) * leader + mimic.offset.unwrap_or(0.0))
+    });
+    let position = stated.unwrap_or(0.0);
+    let limit = &joint.limit;
+    let limited = matches!(
+        joint.joint_type,
+        urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic
+    ) && limit.upper >= limit.lower;
+    if limited {
+        position.clamp(limit.lower, limit.upper)
+    } else {
+        position
+    }
+}
+
+/// The motion a joint adds to its origin at `position`: a turn about the axis (revolute,
+/// continuous), a shift along it (prismatic), none for the others.
+fn joint_motion(joint: &urdf_rs::Joint, position: f64) -> Result<Isometry3<f64>, ModelError> {
+    use urdf_rs::JointType as T;
+    if position == 0.0 || !matches!(joint.joint_type, T::Revolute | T::Continuous | T::Prismatic) {
+        return Ok(Isometry3::identity());
+    }
+    let axis = nalgebra::Unit::try_new(Vector3::from(joint.axis.xyz.0), 0.0).ok_or_else(|| {
+        ModelError::ZeroAxis {
+            joint: joint.name.clone(),
+        }
+    })?;
+    Ok(match joint.joint_type {
+        T::Prismatic => Isometry3::from_parts(
+            Translation3::from(axis.into_inner() * position),
+            UnitQuaternion::identity(),
+        ),
+        _ => Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&axis, position),
+        ),
+    })
+}
+
 /// Lookups in one URDF.
 struct Walker<'a> {
     urdf: &'a urdf_rs::Robot,
@@ -937,12 +1275,16 @@ struct Walker<'a> {
 }
 
 impl<'a> Walker<'a> {
-    fn children(&self, link: &urdf_rs::Link) -> Vec<&'a urdf_rs::Joint> {
+    fn children(&self, link: &str) -> Vec<&'a urdf_rs::Joint> {
         self.urdf
             .joints
             .iter()
-            .filter(|j| j.parent.link == link.name)
+            .filter(|j| j.parent.link == link)
             .collect()
+    }
+
+    fn parent_joint(&self, link: &str) -> Option<&'a urdf_rs::Joint> {
+        self.urdf.joints.iter().find(|j| j.child.link == link)
     }
 
     fn link(&self, name: &str, joint: &str) -> Result<&'a urdf_rs::Link, ModelError> {
@@ -963,25 +1305,6 @@ impl<'a> Walker<'a> {
             .iter()
             .filter(|j| j.parent.link == link)
             .all(|j| j.joint_type == urdf_rs::JointType::Fixed && self.is_rigid(&j.child.link))
-    }
-
-    /// Adds `link` at `pose`, and the rigid subtrees fixed to it, to a body and its visuals.
-    fn fold(
-        &self,
-        link: &urdf_rs::Link,
-        pose: &Isometry3<f64>,
-        body: &mut Body,
-        visuals: &mut Vec<Visual>,
-    ) -> Result<(), ModelError> {
-        *body = body.merge(Body::from_urdf(&link.inertial, pose));
-        visuals.extend(visuals_of(link, pose));
-        for joint in self.children(link) {
-            if joint.joint_type == urdf_rs::JointType::Fixed && self.is_rigid(&joint.child.link) {
-                let child = self.link(&joint.child.link, &joint.name)?;
-                self.fold(child, &(pose * isometry(&joint.origin)), body, visuals)?;
-            }
-        }
-        Ok(())
     }
 }
 
@@ -1007,29 +1330,96 @@ fn check_inertia(link: &str, body: &Body) -> Result<(), ModelError> {
     Ok(())
 }
 
-fn visuals_of(link: &urdf_rs::Link, pose: &Isometry3<f64>) -> Vec<Visual> {
-    link.visual
-        .iter()
-        .filter_map(|v| {
-            let shape = match v.geometry {
-                urdf_rs::Geometry::Box { size } => Shape::Box(size.0),
-                urdf_rs::Geometry::Cylinder { radius, length } => {
-                    Shape::Cylinder { radius, length }
+/// What one link draws, at `pose` in the frame of the body that carries it.
+struct Drawn {
+    /// For the 3D view: the visual elements, with the collision ones in place of a mesh
+    /// that cannot be found or read.
+    scene: Vec<Visual>,
+    /// For MuJoCo: the same, with the collision elements (those MuJoCo reads) in place of
+    /// meshes it cannot read.
+    mujoco: Vec<Visual>,
+}
+
+fn visuals_of(
+    link: &urdf_rs::Link,
+    pose: &Isometry3<f64>,
+    urdf_dir: &Path,
+    packages: &PackagePath,
+    urdf_path: &Path,
+    warnings: &mut Vec<String>,
+) -> Drawn {
+    let shape = |geometry: &urdf_rs::Geometry| -> Result<Shape, (String, String)> {
+        Ok(match geometry {
+            urdf_rs::Geometry::Box { size } => Shape::Box(size.0),
+            urdf_rs::Geometry::Cylinder { radius, length }
+            | urdf_rs::Geometry::Capsule { radius, length } => Shape::Cylinder {
+                radius: *radius,
+                length: *length,
+            },
+            urdf_rs::Geometry::Sphere { radius } => Shape::Sphere(*radius),
+            urdf_rs::Geometry::Mesh { filename, scale } => {
+                let found = packages
+                    .resolve(filename, urdf_dir)
+                    .and_then(|file| meshes::check(&file).map(|format| (file, format)))
+                    .map_err(|reason| (filename.clone(), reason))?;
+                Shape::Mesh {
+                    file: found.0,
+                    format: found.1,
+                    scale: scale.map_or([1.0; 3], |s| s.0),
                 }
-                urdf_rs::Geometry::Sphere { radius } => Shape::Sphere(radius),
-                urdf_rs::Geometry::Capsule { radius, length } => Shape::Cylinder { radius, length },
-                urdf_rs::Geometry::Mesh { .. } => return None,
-            };
-            let rgba = v
-                .material
-                .as_ref()
-                .and_then(|m| m.color.as_ref())
-                .map_or([0.6, 0.6, 0.6, 1.0], |c| c.rgba.0);
-            Some(Visual {
-                origin: pose * isometry(&v.origin),
-                shape,
-                rgba,
-            })
+            }
         })
-        .collect()
+    };
+    let place =
+        |origin: &urdf_rs::Pose, shape: Shape, material: Option<&urdf_rs::Material>| Visual {
+            origin: pose * isometry(origin),
+            shape,
+            rgba: material
+                .and_then(|m| m.color.as_ref())
+                .map_or([0.6, 0.6, 0.6, 1.0], |c| c.rgba.0),
+        };
+    // The collision elements that can be drawn, the stand-ins of missing meshes.
+    let collisions: Vec<Visual> = link
+        .collision
+        .iter()
+        .filter_map(|c| Some(place(&c.origin, shape(&c.geometry).ok()?, None)))
+        .collect();
+    let mut drawn = Drawn {
+        scene: Vec::new(),
+        mujoco: Vec::new(),
+    };
+    let (mut scene_stand_in, mut mujoco_stand_in) = (false, false);
+    for v in &link.visual {
+        match shape(&v.geometry) {
+            Ok(shape) => {
+                let visual = place(&v.origin, shape, v.material.as_ref());
+                match &visual.shape {
+                    Shape::Mesh { format, .. } if !format.mujoco_reads() => mujoco_stand_in = true,
+                    _ => drawn.mujoco.push(visual.clone()),
+                }
+                drawn.scene.push(visual);
+            }
+            Err((uri, reason)) => {
+                warnings.push(format!(
+                    "{}: link '{}': mesh '{uri}' {reason}; drawn as the link's collision shapes",
+                    urdf_path.display(),
+                    link.name
+                ));
+                scene_stand_in = true;
+                mujoco_stand_in = true;
+            }
+        }
+    }
+    if scene_stand_in {
+        drawn.scene.extend(collisions.iter().cloned());
+    }
+    if mujoco_stand_in {
+        drawn
+            .mujoco
+            .extend(collisions.into_iter().filter(|c| match &c.shape {
+                Shape::Mesh { format, .. } => format.mujoco_reads(),
+                _ => true,
+            }));
+    }
+    drawn
 }

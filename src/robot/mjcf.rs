@@ -25,6 +25,7 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use sha2::{Digest, Sha256};
 
 use super::description::{Description, Shape, Visual};
+use super::meshes;
 
 /// Which MuJoCo model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
@@ -222,6 +223,21 @@ fn model(d: &Description, variant: Variant) -> String {
         w,
         "  <visual><global azimuth=\"120\" elevation=\"-35\"/></visual>"
     );
+    let assets = Assets::of(d);
+    if !assets.files.is_empty() {
+        let _ = writeln!(w, "  <asset>");
+        for (k, (file, scale)) in assets.files.iter().enumerate() {
+            let _ = writeln!(
+                w,
+                "    <mesh name=\"mesh{k}\" file=\"{}\" scale=\"{} {} {}\"/>",
+                file.display(),
+                scale[0],
+                scale[1],
+                scale[2]
+            );
+        }
+        let _ = writeln!(w, "  </asset>");
+    }
     let _ = writeln!(w, "  <worldbody>");
     let _ = writeln!(
         w,
@@ -231,8 +247,8 @@ fn model(d: &Description, variant: Variant) -> String {
         w,
         "    <geom name=\"floor\" type=\"plane\" size=\"1 1 0.01\" pos=\"0 0 -0.2\" rgba=\"0.9 0.9 0.92 1\"/>"
     );
-    for (k, v) in d.base_visuals.iter().enumerate() {
-        geom(w, 2, &format!("base_visual{k}"), v);
+    for (k, v) in d.mujoco_base_visuals.iter().enumerate() {
+        geom(w, 2, &format!("base_visual{k}"), v, &assets);
     }
     match variant {
         Variant::Spong => {
@@ -242,13 +258,20 @@ fn model(d: &Description, variant: Variant) -> String {
                 pose *= link.origin();
                 let at = pose.translation.vector
                     - Vector3::new(0.0, 0.0, 0.06 + ROTOR_LENGTH * i as f64);
-                rotor(w, 2, d, i, &Isometry3::from_parts(at.into(), pose.rotation));
+                rotor(
+                    w,
+                    2,
+                    d,
+                    i,
+                    &Isometry3::from_parts(at.into(), pose.rotation),
+                    &assets,
+                );
             }
         }
         // Rotor 1 sits on the fixed base: the same as in the Spong model.
-        Variant::Complete => rotor(w, 2, d, 0, &d.links[0].origin()),
+        Variant::Complete => rotor(w, 2, d, 0, &d.links[0].origin(), &assets),
     }
-    link_body(w, d, variant, 0);
+    link_body(w, d, variant, 0, &assets);
     let _ = writeln!(w, "  </worldbody>");
     let _ = writeln!(w, "  <tendon>");
     for (i, link) in d.links.iter().enumerate() {
@@ -309,7 +332,7 @@ fn vector(v: &Vector3<f64>) -> String {
 
 /// Link i's body, its visuals, the rotor of joint i + 1 it carries in the complete model,
 /// and the rest of the chain inside it.
-fn link_body(w: &mut String, d: &Description, variant: Variant, i: usize) {
+fn link_body(w: &mut String, d: &Description, variant: Variant, i: usize, assets: &Assets) {
     let link = &d.links[i];
     let level = 2 + i;
     let pad = indent(level);
@@ -320,9 +343,13 @@ fn link_body(w: &mut String, d: &Description, variant: Variant, i: usize) {
         link.name,
         pose_attributes(&frame)
     );
+    // The limits are carried but enforced only under `--effect joint-limits`.
+    let range = d.limits[i].map_or(String::new(), |[lower, upper]| {
+        format!(" range=\"{lower} {upper}\" limited=\"false\"")
+    });
     let _ = writeln!(
         w,
-        "{pad}  <joint name=\"{}\" axis=\"{}\"/>",
+        "{pad}  <joint name=\"{}\" axis=\"{}\"{range}/>",
         Names::of(&link.joint).link,
         vector(&link.axis)
     );
@@ -339,21 +366,28 @@ fn link_body(w: &mut String, d: &Description, variant: Variant, i: usize) {
         m[(0, 2)],
         m[(1, 2)]
     );
-    for (k, v) in d.visuals[i].iter().enumerate() {
-        geom(w, level + 1, &format!("{}_visual{k}", link.name), v);
+    for (k, v) in d.mujoco_visuals[i].iter().enumerate() {
+        geom(w, level + 1, &format!("{}_visual{k}", link.name), v, assets);
     }
     if i + 1 < d.links.len() {
         if variant == Variant::Complete {
-            rotor(w, level + 1, d, i + 1, &d.links[i + 1].origin());
+            rotor(w, level + 1, d, i + 1, &d.links[i + 1].origin(), assets);
         }
-        link_body(w, d, variant, i + 1);
+        link_body(w, d, variant, i + 1, assets);
     }
     let _ = writeln!(w, "{pad}</body>");
 }
 
 /// Rotor i: a body with inertia J_i / r_i² about every axis, centred on its hinge, which
 /// is joint i's axis in `frame`.
-fn rotor(w: &mut String, level: usize, d: &Description, i: usize, frame: &Isometry3<f64>) {
+fn rotor(
+    w: &mut String,
+    level: usize,
+    d: &Description,
+    i: usize,
+    frame: &Isometry3<f64>,
+    assets: &Assets,
+) {
     let pad = indent(level);
     let link = &d.links[i];
     let names = Names::of(&link.joint);
@@ -386,27 +420,93 @@ fn rotor(w: &mut String, level: usize, d: &Description, i: usize, frame: &Isomet
         },
         rgba: [0.25, 0.25, 0.28, 1.0],
     };
-    geom(w, level + 1, &format!("{}_drum", names.rotor), &drum);
+    geom(
+        w,
+        level + 1,
+        &format!("{}_drum", names.rotor),
+        &drum,
+        assets,
+    );
     let stripe_at = along * Vector3::new(ROTOR_RADIUS * 0.6, 0.0, 0.0);
     let stripe = Visual {
         origin: Isometry3::from_parts(stripe_at.into(), along),
         shape: Shape::Box([ROTOR_RADIUS * 0.8, 0.006, ROTOR_LENGTH * 1.05]),
         rgba: [0.95, 0.8, 0.1, 1.0],
     };
-    geom(w, level + 1, &format!("{}_stripe", names.rotor), &stripe);
+    geom(
+        w,
+        level + 1,
+        &format!("{}_stripe", names.rotor),
+        &stripe,
+        assets,
+    );
     let _ = writeln!(w, "{pad}</body>");
 }
 
-fn geom(w: &mut String, level: usize, name: &str, v: &Visual) {
-    let (kind, size) = match v.shape {
-        Shape::Box([x, y, z]) => ("box", format!("{} {} {}", x / 2.0, y / 2.0, z / 2.0)),
-        Shape::Cylinder { radius, length } => ("cylinder", format!("{} {}", radius, length / 2.0)),
-        Shape::Sphere(radius) => ("sphere", format!("{radius}")),
+/// The mesh files of the MJCF, each with its scale, named `mesh<k>` in this order; files
+/// are named relative to the MJCF's folder.
+struct Assets {
+    files: Vec<(PathBuf, [f64; 3])>,
+    dir: PathBuf,
+}
+
+impl Assets {
+    fn of(d: &Description) -> Assets {
+        let dir = path(d, Variant::Spong)
+            .parent()
+            .map(PathBuf::from)
+            .unwrap_or_default();
+        let dir = if dir.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            dir
+        };
+        let mut files = Vec::new();
+        for v in d
+            .mujoco_base_visuals
+            .iter()
+            .chain(d.mujoco_visuals.iter().flatten())
+        {
+            if let Shape::Mesh { file, scale, .. } = &v.shape {
+                let entry = (meshes::relative_to(file, &dir), *scale);
+                if !files.contains(&entry) {
+                    files.push(entry);
+                }
+            }
+        }
+        Assets { files, dir }
+    }
+
+    /// The asset name of a mesh visual's file.
+    fn name(&self, file: &Path, scale: &[f64; 3]) -> String {
+        let entry = (meshes::relative_to(file, &self.dir), *scale);
+        let k = self
+            .files
+            .iter()
+            .position(|f| *f == entry)
+            .unwrap_or_default();
+        format!("mesh{k}")
+    }
+}
+
+fn geom(w: &mut String, level: usize, name: &str, v: &Visual, assets: &Assets) {
+    let (kind, size) = match &v.shape {
+        Shape::Box([x, y, z]) => (
+            "box",
+            format!("size=\"{} {} {}\"", x / 2.0, y / 2.0, z / 2.0),
+        ),
+        Shape::Cylinder { radius, length } => {
+            ("cylinder", format!("size=\"{} {}\"", radius, length / 2.0))
+        }
+        Shape::Sphere(radius) => ("sphere", format!("size=\"{radius}\"")),
+        Shape::Mesh { file, scale, .. } => {
+            ("mesh", format!("mesh=\"{}\"", assets.name(file, scale)))
+        }
     };
     let [r, g, b, a] = v.rgba;
     let _ = writeln!(
         w,
-        "{}<geom name=\"{name}\" type=\"{kind}\" size=\"{size}\" {} rgba=\"{r} {g} {b} {a}\"/>",
+        "{}<geom name=\"{name}\" type=\"{kind}\" {size} {} rgba=\"{r} {g} {b} {a}\"/>",
         indent(level),
         pose_attributes(&v.origin)
     );

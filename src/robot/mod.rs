@@ -12,6 +12,7 @@
 pub mod chain;
 pub mod description;
 pub mod dynamics;
+pub mod meshes;
 pub mod mjcf;
 pub mod parameters;
 
