@@ -283,7 +283,7 @@ fn bad_model_files_are_named_in_one_line() {
     });
     assert_eq!(
         load_error(&p),
-        "link 'link1' has 2 child joints: only serial chains are supported"
+        "link 'link1' has 2 child joints: only serial chains are supported (name base_link and tip_link in the TOML to pick one)"
     );
 
     let p = edited(

@@ -147,8 +147,15 @@ fn the_spong_mjcf_of_a_7_joint_chain_is_the_analytic_model() {
 }
 
 #[test]
+fn the_spong_mjcf_of_the_panda_with_its_meshes_is_the_analytic_model() {
+    // Visual meshes carry no mass: the terms are the analytic ones. With K = 7000 N·m/rad
+    // the step rounds a little more than the 7-joint test chain's (3.5e-11 seen).
+    check_description::<7>("panda", &description("panda.toml"), 1e-10);
+}
+
+#[test]
 fn the_checked_in_mjcf_files_are_current() {
-    for name in ["arm2.toml", "arm3.toml"] {
+    for name in ["arm2.toml", "arm3.toml", "panda.toml"] {
         let d = description(name);
         for variant in Variant::ALL {
             let path = mjcf::path(&d, variant);

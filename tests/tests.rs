@@ -14,5 +14,7 @@ mod mujoco;
 mod paper;
 mod recording;
 mod reference;
+#[cfg(feature = "mujoco")]
+mod robots;
 mod studies;
 mod theorems;

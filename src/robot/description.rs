@@ -689,17 +689,22 @@ impl Description {
     }
 
     /// Refuses a run whose start `q0` or reference over [0, `duration`] (sampled every
-    /// millisecond, and at the end) leaves a joint's limits.
+    /// millisecond, at most 10⁵ times, and at the end) leaves a joint's limits.
     pub fn check_limits<const N: usize>(
         &self,
         reference: &crate::reference::Reference<N>,
         q0: &SVector<f64, N>,
         duration: f64,
     ) -> Result<(), ModelError> {
-        let samples = (duration / 1e-3).ceil().max(1.0) as usize;
+        if self.limits.iter().all(Option::is_none) {
+            return Ok(());
+        }
+        // Every millisecond, or 10⁵ samples over a long run.
+        let step = (duration / 1e5).max(1e-3);
+        let samples = (duration / step).ceil().max(1.0) as usize;
         let start = std::iter::once(("the start", 0.0, *q0));
         let along = (0..=samples).map(|k| {
-            let t = (k as f64 * 1e-3).min(duration);
+            let t = (k as f64 * step).min(duration);
             ("the reference", t, *reference.jet(t).position())
         });
         for (what, time, q) in start.chain(along) {
@@ -1118,7 +1123,9 @@ fn walk_chain(
             Some(_) => {}
         }
     }
-    // Every link's pose in the root frame, chain joints at 0 and the others locked.
+    // Every link's pose in its parent link's frame, chain joints at 0 and the others
+    // locked, and in the root frame.
+    let mut local: std::collections::HashMap<&str, Isometry3<f64>> = Default::default();
     let mut poses: std::collections::HashMap<&str, Isometry3<f64>> =
         [(root, Isometry3::identity())].into();
     let mut stack = vec![root];
@@ -1130,12 +1137,32 @@ fn walk_chain(
             } else {
                 locked_position(joint, selection.locked)
             };
-            let motion = joint_motion(joint, position)?;
             walker.link(&joint.child.link, &joint.name)?;
-            poses.insert(&joint.child.link, pose * isometry(&joint.origin) * motion);
+            let step = isometry(&joint.origin) * joint_motion(joint, position)?;
+            local.insert(&joint.child.link, step);
+            poses.insert(&joint.child.link, pose * step);
             stack.push(&joint.child.link);
         }
     }
+    // The pose of `link` in the frame of `above`: the product of the steps down from it
+    // when it is an ancestor (no inverse, no rounding of its own), else through the root.
+    let relative = |above: &str, link: &str| -> Isometry3<f64> {
+        let mut steps = Vec::new();
+        let mut current = link;
+        while current != above {
+            match walker.parent_joint(current) {
+                Some(joint) => {
+                    steps.push(local[current]);
+                    current = &joint.parent.link;
+                }
+                None => return poses[above].inverse() * poses[link],
+            }
+        }
+        steps
+            .iter()
+            .rev()
+            .fold(Isometry3::identity(), |pose, step| pose * step)
+    };
     // The body that carries each link: the last revolute chain joint above it, or the base.
     let revolute: Vec<&urdf_rs::Joint> = chain
         .iter()
@@ -1154,7 +1181,7 @@ fn walk_chain(
             current = &walker.parent_joint(current)?.parent.link;
         }
     };
-    let frame = |body: Option<usize>| poses[body.map_or(base, |i| revolute[i].child.link.as_str())];
+    let frame = |body: Option<usize>| body.map_or(base, |i| revolute[i].child.link.as_str());
     let mut tree = Tree {
         links: Vec::new(),
         limits: Vec::new(),
@@ -1165,8 +1192,7 @@ fn walk_chain(
     };
     for (i, joint) in revolute.iter().enumerate() {
         let parent = &joint.parent.link;
-        let origin =
-            frame(carrier(parent)).inverse() * poses[parent.as_str()] * isometry(&joint.origin);
+        let origin = relative(frame(carrier(parent)), parent) * isometry(&joint.origin);
         let axis = Vector3::from(joint.axis.xyz.0);
         if axis.norm() == 0.0 {
             return Err(ModelError::ZeroAxis {
@@ -1197,7 +1223,7 @@ fn walk_chain(
     let urdf_dir = path.parent().unwrap_or(Path::new("."));
     for link in &urdf.links {
         let body = carrier(&link.name);
-        let pose = frame(body).inverse() * poses[link.name.as_str()];
+        let pose = relative(frame(body), &link.name);
         let drawn = visuals_of(link, &pose, urdf_dir, packages, path, warnings);
         match body {
             Some(i) => {
