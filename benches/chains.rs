@@ -210,5 +210,55 @@ fn chains(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, chains);
+/// The Panda (models/panda.toml, set "nominal", meshes in its MJCF): one 1 ms control
+/// period of (28) on each engine against a bare mj_step of the same MJCF; × 10⁴ is the
+/// cost of one 10 s run.
+fn panda(c: &mut Criterion) {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/panda.toml");
+    let d = Description::load(&model).unwrap();
+    let k = &d.stiffness_sets[1].stiffness;
+    let robot = d.robot::<7>(Plane::Horizontal, k).unwrap();
+    let gains = Gains::new(&robot, &d.gains).unwrap();
+    let reference =
+        Reference::paper().about(&SVector::<f64, 7>::from_column_slice(&d.reference_center));
+    let x = Scenario::paper_start(&robot, &reference);
+    let law = ControllerKind::Passivity.build(&robot, &gains);
+    let path = mjcf::path(&d, Variant::Spong);
+    let joints = d.joint_names();
+    let setup = Setup {
+        path: &path,
+        joints: &joints,
+        plane: Plane::Horizontal,
+        stiffness: k,
+        dt: 1e-3,
+        effects: &[],
+    };
+    let mut group = c.benchmark_group("panda");
+    let mut mujoco = MujocoEngine::<7>::new(&setup, &x).unwrap();
+    group.bench_function("bare_mj_step", |b| {
+        b.iter(|| mujoco.step(black_box(&SVector::repeat(0.01))).unwrap())
+    });
+    // The closed loop runs on along the reference, period after period.
+    let mut analytic = Rk4Engine::new("analytic", robot.clone(), x, 1e-3);
+    let mut t = 0.0;
+    group.bench_function("analytic_period_28", |b| {
+        b.iter(|| {
+            let out = law.control(&reference.jet(t), &analytic.state(), &[], &mut []);
+            analytic.step(&out.u).unwrap();
+            t += 1e-3;
+        })
+    });
+    let mut mujoco = MujocoEngine::<7>::new(&setup, &x).unwrap();
+    let mut t = 0.0;
+    group.bench_function("mujoco_period_28", |b| {
+        b.iter(|| {
+            let out = law.control(&reference.jet(t), &mujoco.state(), &[], &mut []);
+            mujoco.step(&out.u).unwrap();
+            t += 1e-3;
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, chains, panda);
 criterion_main!(benches);
