@@ -16,5 +16,7 @@ mod paper;
 mod passivity;
 mod recording;
 mod reference;
+#[cfg(feature = "mujoco")]
+mod robots;
 mod studies;
 mod theorems;
