@@ -1,4 +1,8 @@
 //! The command line: clap types, and their validation into library requests.
+//!
+//! It is part of the library so that a crate with laws of its own gets every command
+//! for them: its `main` registers the laws and hands the [`Registry`] to [`main`] (the
+//! `flexjoint` binary does the same with the built-ins only).
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -8,25 +12,27 @@ use std::sync::atomic::AtomicUsize;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+use clap::error::ErrorKind;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use flexjoint::control::ControllerKind;
-use flexjoint::effects::Effect;
-use flexjoint::engine::continuous::{Integrator, Method};
-use flexjoint::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
-use flexjoint::experiment::{Mode, Progress, Stop, Timing};
-use flexjoint::report::{self, number};
-use flexjoint::robot::mjcf::{self, Variant};
-use flexjoint::robot::{Description, Plane};
-use flexjoint::study::{self, Setup};
+use crate::control::law::EXTERNAL_PREFIX;
+use crate::control::{ControllerKind, Law, Registry};
+use crate::effects::Effect;
+use crate::engine::continuous::{Integrator, Method};
+use crate::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
+use crate::experiment::{Mode, Progress, Stop, Timing};
+use crate::report::{self, number};
+use crate::robot::mjcf::{self, Variant};
+use crate::robot::{Description, Plane};
+use crate::study::{self, Setup};
 
 /// Validation harness for flexible-joint robot controllers (Brogliato, Ortega & Lozano 1995).
 ///
 /// Without a subcommand, the options are those of `run`.
 #[derive(Debug, Parser)]
 #[command(name = "flexjoint", version, args_conflicts_with_subcommands = true)]
-pub struct Cli {
+struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
     #[command(flatten)]
@@ -332,16 +338,72 @@ struct RunArgs {
 /// Exit code of a single run that diverged (its outputs are written).
 const DIVERGED: u8 = 3;
 
+/// Parses the process's command line and runs it with the laws of `registry`; errors
+/// are one line on stderr, with exit code 2 for usage errors, 1 for the others and 3
+/// for a single run that diverged or whose controller failed.
+///
+/// A crate with laws of its own calls it from its `main`:
+///
+/// ```no_run
+/// # use flexjoint::control::{Controller, Gains, Registry, UserLaw};
+/// # use flexjoint::robot::FlexibleJointRobot;
+/// # struct MyLaw;
+/// # impl UserLaw for MyLaw {
+/// #     fn build<const N: usize>(&self, m: &FlexibleJointRobot<N>, g: &Gains<N>)
+/// #         -> Box<dyn Controller<N>> { flexjoint::control::ControllerKind::Passivity.build(m, g) }
+/// # }
+/// fn main() -> std::process::ExitCode {
+///     match Registry::builtin().register("my-law", MyLaw) {
+///         Ok(registry) => flexjoint::cli::main(&registry),
+///         Err(e) => {
+///             eprintln!("{e}");
+///             std::process::ExitCode::FAILURE
+///         }
+///     }
+/// }
+/// ```
+pub fn main(registry: &Registry) -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            say(&format!("flexjoint: {}", one_line(&e.to_string())));
+            return ExitCode::from(2);
+        }
+    };
+    match execute(cli, registry) {
+        Ok(code) => code,
+        Err(e) => {
+            say(&format!("flexjoint: {e:#}"));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// clap's usage errors on one line, without the "error:" prefix and the help hint.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .map(|l| l.strip_prefix("error: ").unwrap_or(l))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// Runs the parsed command line.
-pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
+fn execute(cli: Cli, registry: &Registry) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Some(Command::Run(args)) => run(args),
+        Some(Command::Run(args)) => run(args, registry),
         Some(Command::Paper(args)) => paper(args),
-        Some(Command::Noise(args)) => noise(args),
-        Some(Command::Robustness(args)) => robustness(args),
-        Some(Command::Sampling(args)) => sampling(args),
+        Some(Command::Noise(args)) => noise(args, registry),
+        Some(Command::Robustness(args)) => robustness(args, registry),
+        Some(Command::Sampling(args)) => sampling(args, registry),
         Some(Command::Model(ModelCommand::Mjcf(args))) => mjcf(args),
-        None => run(cli.run),
+        None => run(cli.run, registry),
     }
 }
 
@@ -379,7 +441,7 @@ fn load_model(path: Option<&Path>) -> anyhow::Result<Description> {
 
 /// Writes one line to standard error (a closed stderr is ignored: there is nowhere left
 /// to say anything).
-pub fn say(line: &str) {
+fn say(line: &str) {
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
@@ -452,7 +514,7 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     files.extend(adaptation.write(&setup)?);
     if !args.no_mcap {
         let mcap = setup.file("paper.mcap")?;
-        let layout = flexjoint::log::layout::path(&mcap);
+        let layout = crate::log::layout::path(&mcap);
         files.extend([mcap, layout]);
     }
     let mut text = study::paper::metrics_table(&rows).markdown();
@@ -480,7 +542,7 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
-fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
+fn noise(args: NoiseArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--rate", args.rate, args.duration)?;
     if let Some(bad) = args.levels.iter().find(|l| !(**l >= 0.0 && l.is_finite())) {
@@ -492,7 +554,7 @@ fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
         rate: args.rate,
         duration: args.duration,
         seed: args.seed,
-        controllers: study_controllers(&args.controller, study::paper::controllers())?,
+        controllers: study_controllers(&args.controller, study::paper::controllers(), registry)?,
     };
     let setup = args.study.setup("noise")?;
     let result = study::noise::run(&setup, &options)?;
@@ -500,7 +562,7 @@ fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
-fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
+fn robustness(args: RobustnessArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--rate", args.rate, args.duration)?;
     for &e in &args.parameter_error {
@@ -527,6 +589,7 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
         controllers: study_controllers(
             &args.controller,
             study::robustness::Options::default().controllers,
+            registry,
         )?,
     };
     let setup = args.study.setup("robustness")?;
@@ -535,7 +598,7 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
-fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
+fn sampling(args: SamplingArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--min-rate", args.min_rate, args.duration)?;
     positive("--tolerance", args.tolerance)?;
@@ -552,7 +615,7 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
         steps: args.steps,
         duration: args.duration,
         tolerance: args.tolerance,
-        controllers: study_controllers(&args.controller, study::paper::controllers())?,
+        controllers: study_controllers(&args.controller, study::paper::controllers(), registry)?,
         ..Default::default()
     };
     let setup = args.study.setup("sampling")?;
@@ -605,9 +668,9 @@ fn mjcf(args: MjcfArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let format = args.format;
-    let mut request = args.validate()?;
+    let mut request = args.validate(registry)?;
     let bar = progress_bar(&request);
     request.progress = Progress::new(bar.clone());
     let rows = campaign::execute(&request);
@@ -623,7 +686,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                 text += &format!(
                     "recording: {} (open it in Foxglove with the layout {} beside it)\n",
                     path.display(),
-                    flexjoint::log::layout::path(path).display()
+                    crate::log::layout::path(path).display()
                 );
             }
             text
@@ -679,7 +742,7 @@ fn progress_bar(request: &Request) -> ProgressBar {
 
 impl RunArgs {
     /// The second validation stage: files loaded, names resolved, numbers checked.
-    fn validate(self) -> anyhow::Result<Request> {
+    fn validate(self, registry: &Registry) -> anyhow::Result<Request> {
         control_grid("--rate", self.rate, self.duration)?;
         positive("--dt", self.dt)?;
         positive("--rtol", self.rtol)?;
@@ -690,7 +753,7 @@ impl RunArgs {
         }
         parameter_error(self.parameter_error)?;
         let description = load_model(self.model.as_deref())?;
-        let controllers = parse_controllers(&self.controller)?;
+        let controllers = parse_controllers(&self.controller, registry)?;
         let stiffness_sets: Vec<_> = if self.stiffness.is_empty() {
             description.default_stiffness_sets()
         } else {
@@ -707,7 +770,11 @@ impl RunArgs {
                 controllers.len()
             ),
             Some(None) => {
-                let name = format!("{}-{}.csv", description.name, controllers[0].name());
+                let name = format!(
+                    "{}-{}.csv",
+                    description.name,
+                    file_safe(controllers[0].name())
+                );
                 Some(output_folder(&self.out)?.join(name))
             }
             Some(Some(path)) => Some(path),
@@ -853,33 +920,51 @@ fn positive(option: &str, value: f64) -> anyhow::Result<()> {
 fn study_controllers(
     spec: &str,
     default: Vec<ControllerKind>,
+    registry: &Registry,
 ) -> anyhow::Result<Vec<ControllerKind>> {
     if spec == "all" {
-        Ok(default)
-    } else {
-        parse_controllers(spec)
+        return Ok(default);
     }
+    parse_controllers(spec, registry)?
+        .into_iter()
+        .map(|law| match law {
+            Law::Builtin(kind) => Ok(kind),
+            other => bail!(
+                "the studies run the built-in laws; use `run` for '{}'",
+                other.name()
+            ),
+        })
+        .collect()
 }
 
-fn parse_controllers(spec: &str) -> anyhow::Result<Vec<ControllerKind>> {
+/// The laws of a `--controller` list: `all`, or comma-separated names, of which an
+/// `external:CMD` takes the rest of the list (its command may hold commas).
+fn parse_controllers(spec: &str, registry: &Registry) -> anyhow::Result<Vec<Law>> {
     if spec == "all" {
-        return Ok(ControllerKind::ALL.to_vec());
+        return Ok(registry.all());
     }
-    let controllers = spec
-        .split(',')
-        .map(|name| {
-            ControllerKind::from_name(name.trim()).with_context(|| {
-                let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-                format!(
-                    "unknown controller '{}' (expected all or one of {})",
-                    name.trim(),
-                    known.join(", ")
-                )
-            })
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    unique("--controller", &controllers, |c| c.name())?;
+    let mut controllers = Vec::new();
+    let mut rest = spec;
+    while !rest.is_empty() {
+        let (name, tail) = match rest.trim_start().starts_with(EXTERNAL_PREFIX) {
+            true => (rest, ""),
+            false => rest.split_once(',').unwrap_or((rest, "")),
+        };
+        controllers.push(registry.law(name.trim())?);
+        rest = tail;
+    }
+    unique("--controller", &controllers, |c| c.name().to_string())?;
     Ok(controllers)
+}
+
+/// A law's name as part of a file name: `/`, spaces and the like become `_`.
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| match c.is_ascii_alphanumeric() || "-_.".contains(c) {
+            true => c,
+            false => '_',
+        })
+        .collect()
 }
 
 /// Creates the output folder if needed.

@@ -27,6 +27,7 @@
 //! vectors; [`experiment::dispatch`] picks it from a loaded description (1 to 7 joints).
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod control;
 pub mod effects;
 pub mod engine;

@@ -28,7 +28,8 @@ pub fn scenario(controller: ControllerKind) -> Scenario<2> {
         plant,
         gains,
         reference,
-        controller,
+        controller: controller.into(),
+        joints: vec!["joint1".into(), "joint2".into()],
         duration: 10.0,
         timing: Timing {
             mode: Mode::Sampled,

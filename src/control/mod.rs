@@ -12,7 +12,9 @@
 pub mod adaptive;
 pub mod backstepping;
 pub mod decoupling;
+pub mod external;
 pub mod gains;
+pub mod law;
 pub mod lozano_brogliato;
 pub mod passivity;
 pub mod rigid;
@@ -22,6 +24,7 @@ use nalgebra::SVector;
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
 pub use gains::{AdaptiveGains, DecouplingGains, Gains, PassivityGains, RigidGains};
+pub use law::{Law, Registry, RegistryError, UserLaw};
 
 /// The laws, by the names the command line uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
@@ -184,4 +187,12 @@ pub trait Controller<const N: usize>: Send + Sync {
     /// The torque for the measured state `x`, the reference jet q1d⁽⁰⁻⁴⁾(t) and the
     /// internal state `z`; writes ż into `z_dot` (both of length [`Controller::state_len`]).
     fn control(&self, reference: &Jet<N>, x: &State<N>, z: &[f64], z_dot: &mut [f64]) -> Output<N>;
+
+    /// Why the law can no longer give a torque (an external controller that died, hung
+    /// or sent garbage), once it has happened: the runner ends the run `failed` with this
+    /// cause at the period whose [`Controller::control`] met it. `None` for the laws of
+    /// this crate, which always answer.
+    fn fault(&self) -> Option<String> {
+        None
+    }
 }

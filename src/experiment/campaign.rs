@@ -12,7 +12,7 @@ use super::{
     ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Scenario, Stop, Timing,
     dispatch, run,
 };
-use crate::control::{ControllerKind, Gains};
+use crate::control::{Gains, Law};
 use crate::effects::Effect;
 use crate::log::csv::CsvRecorder;
 use crate::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
@@ -51,7 +51,7 @@ pub struct Request {
     /// The simulators.
     pub engines: Engines,
     /// The laws to run.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
     /// The stiffness sets to run each law at.
     pub stiffness_sets: Vec<StiffnessSet>,
     /// Plane of motion.
@@ -133,7 +133,7 @@ fn file_key(path: &Path) -> PathBuf {
 /// One run of a campaign: which law at which stiffness.
 #[derive(Clone, Debug)]
 struct RunSpec {
-    controller: ControllerKind,
+    controller: Law,
     stiffness: StiffnessSet,
     /// Position in the request's order.
     order: usize,
@@ -157,6 +157,17 @@ impl Request {
             return options(format!(
                 "effect '{}' changes the MuJoCo model: use --engine mujoco or both",
                 e.name()
+            ));
+        }
+        if self.timing.mode == Mode::Continuous
+            && let Some(law) = self
+                .controllers
+                .iter()
+                .find(|c| matches!(c, Law::External(_)))
+        {
+            return options(format!(
+                "controller '{}' is asked once per control period, under a zero-order hold: use --mode sampled",
+                law.name()
             ));
         }
         if self.timing.mode == Mode::Continuous && !self.effects.is_empty() {
@@ -216,7 +227,7 @@ impl Request {
         }
         if let Some(path) = &self.csv {
             for spec in &specs {
-                let streams = self.streams(spec.controller);
+                let streams = self.streams(&spec.controller);
                 for &engine in &streams {
                     outputs.push((
                         "--csv",
@@ -267,7 +278,7 @@ impl Request {
     fn specs(&self) -> Vec<RunSpec> {
         self.stiffness_sets
             .iter()
-            .flat_map(|s| self.controllers.iter().map(move |&c| (c, s)))
+            .flat_map(|s| self.controllers.iter().map(move |c| (c.clone(), s)))
             .enumerate()
             .map(|(order, (controller, s))| RunSpec {
                 controller,
@@ -281,9 +292,10 @@ impl Request {
     /// it: arm.md's start, the request's reference, timing, effects and parameter error.
     pub fn scenario<const N: usize>(
         &self,
-        controller: ControllerKind,
+        controller: impl Into<Law>,
         stiffness: &StiffnessSet,
     ) -> Result<Scenario<N>, CampaignError> {
+        let controller = controller.into();
         let plant = self
             .description
             .robot::<N>(self.plane, &stiffness.stiffness)?;
@@ -304,6 +316,12 @@ impl Request {
             gains,
             reference,
             controller,
+            joints: self
+                .description
+                .joint_names()
+                .into_iter()
+                .map(String::from)
+                .collect(),
             duration: self.duration,
             timing: self.timing,
             limits: Limits::default(),
@@ -315,7 +333,7 @@ impl Request {
     }
 
     /// The engines whose rows a run of `controller` reports (and whose streams CSV writes).
-    fn streams(&self, controller: ControllerKind) -> Vec<&'static str> {
+    fn streams(&self, controller: &Law) -> Vec<&'static str> {
         match self.engines {
             Engines::Analytic if controller.is_rigid() => vec!["rigid"],
             Engines::Analytic => vec!["analytic"],
@@ -408,7 +426,7 @@ impl Request {
 
     /// The rows of a run that a stop request kept from starting: interrupted at 0 s.
     fn not_started(&self, spec: &RunSpec) -> Vec<Row> {
-        self.streams(spec.controller)
+        self.streams(&spec.controller)
             .into_iter()
             .map(|engine| self.row(spec, Outcome::not_started(engine)))
             .collect()
@@ -417,7 +435,7 @@ impl Request {
     /// The row of one of `spec`'s streams that ended with `outcome`.
     fn row(&self, spec: &RunSpec, outcome: Outcome) -> Row {
         Row::new(
-            spec.controller,
+            spec.controller.clone(),
             &spec.stiffness,
             self.plane,
             &self.timing,
@@ -483,7 +501,7 @@ impl ForDof for Execute<'_> {
         let specs = request.specs();
         // A law that does not fit the robot says so before any file is opened.
         for spec in &specs {
-            request.scenario::<N>(spec.controller, &spec.stiffness)?;
+            request.scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
         }
         let log = match &request.mcap {
             Some(path) => Some(McapLog::create(
@@ -499,8 +517,8 @@ impl ForDof for Execute<'_> {
                 // Stopped before this run began: its rows say so, and no file is opened.
                 return Ok(request.not_started(spec));
             }
-            let scenario = request.scenario::<N>(spec.controller, &spec.stiffness)?;
-            let streams = request.streams(spec.controller);
+            let scenario = request.scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
+            let streams = request.streams(&spec.controller);
             let mut csv = match &request.csv {
                 Some(path) => streams
                     .iter()

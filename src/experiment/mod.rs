@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use nalgebra::SVector;
 use serde::Serialize;
 
-use crate::control::{ControllerKind, Gains};
+use crate::control::{Controller, Gains, Law};
 use crate::effects::Effect;
 use crate::engine::continuous::Integrator;
 use crate::engine::{Engine, Rk4Engine};
@@ -174,7 +174,9 @@ pub struct Scenario<const N: usize> {
     /// The desired link trajectory.
     pub reference: Reference<N>,
     /// The law.
-    pub controller: ControllerKind,
+    pub controller: Law,
+    /// The joint names, from the base (what an external controller is told).
+    pub joints: Vec<String>,
     /// Initial plant state.
     pub start: State<N>,
     /// Simulated time, s.
@@ -247,6 +249,12 @@ impl<const N: usize> Scenario<N> {
         whole_periods(self.duration, self.timing.rate) as usize
     }
 
+    /// The law, built on the scenario's nominal model.
+    pub fn build_controller(&self) -> Box<dyn Controller<N>> {
+        self.controller
+            .build(&self.model, &self.gains, self.timing.rate, &self.joints)
+    }
+
     /// The engine that runs this scenario in sampled mode on the analytic side: the
     /// Spong model, or the rigid model for the rigid baseline.
     pub fn analytic_engine(&self) -> Box<dyn Engine<N>> {
@@ -292,6 +300,9 @@ pub struct Outcome {
     pub interrupted: Option<f64>,
     /// Where a budget ended the run before its end (neither diverged nor interrupted).
     pub unfinished: Option<Unfinished>,
+    /// Where and why the controller failed (an external one that died, hung or sent
+    /// malformed or non-finite data).
+    pub failed: Option<Failure>,
 }
 
 impl Outcome {
@@ -303,6 +314,7 @@ impl Outcome {
             divergence: None,
             interrupted: Some(0.0),
             unfinished: None,
+            failed: None,
         }
     }
 }
@@ -313,6 +325,15 @@ pub struct Unfinished {
     /// Simulation time reached, s.
     pub time: f64,
     /// The budget that ran out, e.g. "step budget: 2000 integrator steps used up".
+    pub cause: String,
+}
+
+/// A run that its controller ended: when, and why ([`crate::control::Controller::fault`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Failure {
+    /// Simulation time of the control period that met the fault, s.
+    pub time: f64,
+    /// What happened, e.g. "the controller did not answer within 1 s at t = 0.2 s (hung)".
     pub cause: String,
 }
 

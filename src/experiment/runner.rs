@@ -4,7 +4,7 @@ use nalgebra::SVector;
 
 use super::metrics::MetricsRecorder;
 use super::record::{Difference, RecordError, Recorder, Sample};
-use super::{Divergence, Outcome, Scenario, Stop, Unfinished};
+use super::{Divergence, Failure, Outcome, Scenario, Stop, Unfinished};
 use crate::control::{Controller, Output};
 use crate::effects::Loop;
 use crate::engine::Engine;
@@ -21,6 +21,7 @@ struct Stream<'a, const N: usize> {
     z_dot: Vec<f64>,
     metrics: MetricsRecorder<N>,
     divergence: Option<Divergence>,
+    failed: Option<Failure>,
     interrupted: Option<f64>,
     /// The torque that reaches the plant over the current period.
     applied: SVector<f64, N>,
@@ -38,7 +39,7 @@ impl<'a, const N: usize> Stream<'a, N> {
         engine: &'a mut dyn Engine<N>,
         effects: Loop<N>,
     ) -> Stream<'a, N> {
-        let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+        let controller = scenario.build_controller();
         let mut z = vec![0.0; controller.state_len()];
         controller.initial_state(&mut z);
         let z_dot = vec![0.0; z.len()];
@@ -50,13 +51,14 @@ impl<'a, const N: usize> Stream<'a, N> {
             z_dot,
             metrics: MetricsRecorder::default(),
             divergence: None,
+            failed: None,
             interrupted: None,
             applied: SVector::zeros(),
         }
     }
 
     fn alive(&self) -> bool {
-        self.divergence.is_none()
+        self.divergence.is_none() && self.failed.is_none()
     }
 
     /// Reads the state, evaluates the controller on what it measures, records the sample;
@@ -84,6 +86,10 @@ impl<'a, const N: usize> Stream<'a, N> {
         let output = self
             .controller
             .control(reference, &measured, &self.z, &mut self.z_dot);
+        if let Some(cause) = self.controller.fault() {
+            self.failed = Some(Failure { time: t, cause });
+            return Ok(None);
+        }
         self.applied = self.effects.actuate(&output.u);
         let sample = Sample {
             engine: self.engine.name(),
@@ -143,6 +149,7 @@ impl<'a, const N: usize> Stream<'a, N> {
             divergence: self.divergence.clone(),
             interrupted: self.interrupted,
             unfinished: None,
+            failed: self.failed.clone(),
         }
     }
 }
@@ -256,7 +263,7 @@ fn with_closed_loop<const N: usize, R>(
     scenario: &Scenario<N>,
     f: impl FnOnce(&dyn Plant<N>, &dyn Controller<N>, State<N>, &'static str) -> R,
 ) -> R {
-    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    let controller = scenario.build_controller();
     if scenario.controller.is_rigid() {
         let start = super::rigid_start(&scenario.start);
         f(&scenario.plant.rigid(), controller.as_ref(), start, "rigid")
@@ -396,5 +403,6 @@ fn integrate_loop<const N: usize>(
         divergence,
         interrupted,
         unfinished,
+        failed: None,
     })
 }

@@ -5,7 +5,7 @@ pub mod tables;
 
 use serde::Serialize;
 
-use crate::control::ControllerKind;
+use crate::control::Law;
 use crate::experiment::{Differences, Metrics, Outcome, Timing, Trace};
 use crate::robot::Plane;
 use crate::robot::description::StiffnessSet;
@@ -18,7 +18,7 @@ pub struct Row {
     /// "sampled" or "continuous".
     pub mode: &'static str,
     /// The law's command-line name.
-    pub controller: &'static str,
+    pub controller: String,
     /// Its equation in the paper.
     pub equation: &'static str,
     /// Name of the stiffness set.
@@ -41,7 +41,8 @@ pub struct Row {
     pub rms_torque: f64,
     /// Σ|Δu| over the control grid and the joints, N·m.
     pub torque_variation: f64,
-    /// "completed" (reached the end within the bounds), "diverged", "interrupted" (a
+    /// "completed" (reached the end within the bounds), "diverged", "failed" (its
+    /// controller died, hung or sent bad data: see `failed_cause`), "interrupted" (a
     /// signal stopped it) or "unfinished" (a budget ended it: see `unfinished_cause`).
     pub status: &'static str,
     /// Time of divergence, s, or null.
@@ -54,6 +55,11 @@ pub struct Row {
     pub unfinished_at: Option<f64>,
     /// The budget that ended it ("step budget: 2000 integrator steps used up"), or null.
     pub unfinished_cause: Option<String>,
+    /// Simulation time of the control period at which the controller failed, s, or null.
+    pub failed_at: Option<f64>,
+    /// What the controller did ("the controller exited (exit status: 1) at t = 0.5 s"),
+    /// or null.
+    pub failed_cause: Option<String>,
     /// max over the run of |x_mujoco − x_analytic|∞ (MuJoCo rows of lockstep runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_state_difference: Option<f64>,
@@ -73,7 +79,7 @@ pub struct Row {
 impl Row {
     /// The row of one run.
     pub fn new(
-        controller: ControllerKind,
+        controller: impl Into<Law>,
         stiffness: &StiffnessSet,
         plane: Plane,
         timing: &Timing,
@@ -81,10 +87,11 @@ impl Row {
         outcome: Outcome,
     ) -> Row {
         let m = outcome.metrics;
+        let controller = controller.into();
         Row {
             engine: outcome.engine,
             mode: timing.mode.name(),
-            controller: controller.name(),
+            controller: controller.name().to_string(),
             equation: controller.equation(),
             stiffness_set: stiffness.name.clone(),
             stiffness: stiffness.stiffness.clone(),
@@ -98,14 +105,18 @@ impl Row {
             torque_variation: m.torque_variation,
             status: match (
                 &outcome.divergence,
+                &outcome.failed,
                 outcome.interrupted,
                 &outcome.unfinished,
             ) {
-                (Some(_), _, _) => "diverged",
-                (None, Some(_), _) => "interrupted",
-                (None, None, Some(_)) => "unfinished",
-                (None, None, None) => "completed",
+                (Some(_), _, _, _) => "diverged",
+                (None, Some(_), _, _) => "failed",
+                (None, None, Some(_), _) => "interrupted",
+                (None, None, None, Some(_)) => "unfinished",
+                (None, None, None, None) => "completed",
             },
+            failed_at: outcome.failed.as_ref().map(|f| f.time),
+            failed_cause: outcome.failed.map(|f| f.cause),
             interrupted_at: outcome.interrupted,
             unfinished_at: outcome.unfinished.as_ref().map(|u| u.time),
             unfinished_cause: outcome.unfinished.map(|u| u.cause),
@@ -139,7 +150,8 @@ impl Row {
         self.status == "completed"
     }
 
-    /// The status with its time and cause: "diverged at 0.0123 s (u_1)", "interrupted
+    /// The status with its time and cause: "diverged at 0.0123 s (u_1)", "failed at
+    /// 0.5 s (the controller exited …)", "interrupted
     /// at 2.5 s", "unfinished at 0.4 s (step budget: …)" or "completed".
     pub fn describe_status(&self) -> String {
         match (
@@ -150,6 +162,11 @@ impl Row {
             &self.unfinished_cause,
         ) {
             (Some(t), Some(signal), _, _, _) => format!("diverged at {} s ({signal})", number(*t)),
+            _ if self.failed_at.is_some() => format!(
+                "failed at {} s ({})",
+                number(self.failed_at.unwrap_or_default()),
+                self.failed_cause.as_deref().unwrap_or_default()
+            ),
             (_, _, Some(t), _, _) => format!("interrupted at {} s", number(t)),
             (_, _, _, Some(t), Some(cause)) => format!("unfinished at {} s ({cause})", number(*t)),
             _ => "completed".to_string(),

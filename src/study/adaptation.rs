@@ -86,9 +86,9 @@ impl Adaptation {
         ]);
         for (rows, &error) in self.rows.iter().zip(&PARAMETER_ERRORS) {
             for r in rows {
-                let kind = ControllerKind::from_name(r.controller);
+                let kind = ControllerKind::from_name(&r.controller);
                 table.push(vec![
-                    r.controller.into(),
+                    r.controller.clone(),
                     r.equation.into(),
                     figures::diag(&r.stiffness),
                     format!("{:+}%", 100.0 * error),

@@ -362,7 +362,7 @@ fn max_gap(a: &Trace, b: &Trace) -> f64 {
 /// φ̈ = 0 and φ⃛ = 0 at t = 0, so that the fast joint mode is not excited to leading
 /// order. Newton's method on (q2, q̇2), the loop being nearly affine in them.
 pub fn slow_manifold_start<const N: usize>(scenario: &Scenario<N>) -> State<N> {
-    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    let controller = scenario.build_controller();
     debug_assert_eq!(
         controller.state_len(),
         0,

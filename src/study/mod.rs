@@ -22,7 +22,7 @@ use std::collections::BTreeMap;
 
 use rayon::prelude::*;
 
-use crate::control::ControllerKind;
+use crate::control::{ControllerKind, Law};
 use crate::experiment::campaign::{CampaignError, Engines, ReferenceKind, Request};
 use crate::experiment::{RecordError, Stop, Timing};
 use crate::report::figures::FigureError;
@@ -97,7 +97,7 @@ impl Setup {
     /// engine, without effects, files or traces; the caller adjusts the rest.
     pub fn request(
         &self,
-        controllers: Vec<ControllerKind>,
+        controllers: impl IntoIterator<Item = impl Into<Law>>,
         stiffness_sets: Vec<StiffnessSet>,
         timing: Timing,
         duration: f64,
@@ -105,7 +105,7 @@ impl Setup {
         Request {
             description: self.description.clone(),
             engines: Engines::Analytic,
-            controllers,
+            controllers: controllers.into_iter().map(Into::into).collect(),
             stiffness_sets,
             plane: self.plane,
             reference: ReferenceKind::Sinusoid,

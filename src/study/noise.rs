@@ -149,7 +149,7 @@ impl Noise {
         ]);
         for (sigma, r) in &self.runs {
             runs.push(vec![
-                r.controller.into(),
+                r.controller.clone(),
                 r.equation.into(),
                 figures::diag(&r.stiffness),
                 sci(*sigma),

@@ -98,7 +98,7 @@ pub fn metrics_table(rows: &[Row]) -> Table {
     for r in rows {
         let m = &r.metrics;
         table.push(vec![
-            r.controller.into(),
+            r.controller.clone(),
             r.equation.into(),
             figures::diag(&r.stiffness),
             r.status.into(),
@@ -204,7 +204,7 @@ impl Golden {
     pub fn of(row: &Row) -> Golden {
         let m = &row.metrics;
         Golden {
-            controller: row.controller.into(),
+            controller: row.controller.clone(),
             stiffness_set: row.stiffness_set.clone(),
             status: row.status.into(),
             rms_error: m.rms_error,

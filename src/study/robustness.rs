@@ -195,7 +195,7 @@ impl Robustness {
         for (c, column) in self.columns.iter().enumerate() {
             for (i, r) in self.rows[c].iter().enumerate() {
                 let mut cells = vec![
-                    r.controller.into(),
+                    r.controller.clone(),
                     r.equation.into(),
                     figures::diag(&r.stiffness),
                     column.label.clone(),

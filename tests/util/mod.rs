@@ -76,7 +76,8 @@ pub fn continuous<const N: usize>(
         model: robot.clone(),
         gains: *gains,
         reference,
-        controller,
+        controller: controller.into(),
+        joints: (1..=N).map(|i| format!("joint{i}")).collect(),
         duration,
         timing: Timing {
             mode: Mode::Continuous,
