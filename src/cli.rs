@@ -335,7 +335,8 @@ struct RunArgs {
     out: PathBuf,
 }
 
-/// Exit code of a single run that diverged (its outputs are written).
+/// Exit code of a single run that diverged or whose controller failed (its outputs are
+/// written).
 const DIVERGED: u8 = 3;
 
 /// Parses the process's command line and runs it with the laws of `registry`; errors
@@ -698,12 +699,12 @@ fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
         return Ok(code);
     }
     // A single run (one law at one stiffness, on one engine or two in lockstep) that
-    // diverged is a failed command, and so is a campaign whose every run diverged; in
-    // other campaigns a divergence is a result among others.
+    // diverged or whose controller failed is a failed command, and so is a campaign whose
+    // every run did; in other campaigns these are results among others.
     let single = request.controllers.len() == 1 && request.stiffness_sets.len() == 1;
-    let diverged: Vec<&report::Row> = rows.iter().filter(|r| r.diverged()).collect();
-    if single && !diverged.is_empty() {
-        for r in diverged {
+    let ended: Vec<&report::Row> = rows.iter().filter(|r| r.diverged() || r.failed()).collect();
+    if single && !ended.is_empty() {
+        for r in ended {
             say(&format!(
                 "flexjoint: the {} run of {} {}; its outputs are written",
                 r.engine,
@@ -713,9 +714,13 @@ fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
         }
         return Ok(ExitCode::from(DIVERGED));
     }
-    if !rows.is_empty() && diverged.len() == rows.len() {
+    if !rows.is_empty() && ended.len() == rows.len() {
+        let what = match ended.iter().all(|r| r.diverged()) {
+            true => "diverged",
+            false => "diverged or failed",
+        };
         say(&format!(
-            "flexjoint: every run diverged ({} runs); their outputs are written",
+            "flexjoint: every run {what} ({} runs); their outputs are written",
             rows.len()
         ));
         return Ok(ExitCode::from(DIVERGED));

@@ -145,6 +145,11 @@ impl Row {
         self.diverged_at.is_some()
     }
 
+    /// Whether its controller failed (see `failed_cause`).
+    pub fn failed(&self) -> bool {
+        self.failed_at.is_some()
+    }
+
     /// Whether the run reached its end within the bounds.
     pub fn completed(&self) -> bool {
         self.status == "completed"
