@@ -18,15 +18,28 @@ else ifeq ($(ARCH),aarch64)
   MUJOCO_SHA256 := 91a70ed9979c383ff1f5c03f25cc2e1280a8254c1a8e558d5dd7f4184f01efc9
 endif
 
-.PHONY: run test mujoco
+# The Python examples' tests (examples/python) run in a project-local virtual
+# environment with numpy; the tests use .venv/bin/python when it exists.
+VENV := .venv
+VENV_STAMP := $(VENV)/.numpy
+
+.PHONY: run test mujoco venv
 
 run: $(MUJOCO_LIB)
 	cargo run -- --engine mujoco
 
-test: $(MUJOCO_LIB)
+test: $(MUJOCO_LIB) venv
 	cargo test
 
 mujoco: $(MUJOCO_LIB)
+
+# Made once (idempotent); skipped with a word where there is no python3, whose tests
+# then say so and skip.
+venv:
+	@if [ -f $(VENV_STAMP) ]; then :; \
+	elif command -v python3 >/dev/null; then \
+	  python3 -m venv $(VENV) && $(VENV)/bin/python -m pip install --quiet numpy && touch $(VENV_STAMP); \
+	else echo "flexjoint: no python3, the Python examples will not be tested"; fi
 
 $(MUJOCO_LIB):
 	@test -n "$(MUJOCO_WHEEL)" || { echo "flexjoint: no pinned MuJoCo $(MUJOCO_VERSION) wheel for $(ARCH); build with --no-default-features"; exit 1; }

@@ -17,7 +17,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 use crate::control::law::EXTERNAL_PREFIX;
-use crate::control::{ControllerKind, Law, Registry};
+use crate::control::{Law, Registry};
 use crate::effects::Effect;
 use crate::engine::continuous::{Integrator, Method};
 use crate::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
@@ -924,22 +924,13 @@ fn positive(option: &str, value: f64) -> anyhow::Result<()> {
 /// A study's `--controller`: `all` is the study's own set (`default`), else the named laws.
 fn study_controllers(
     spec: &str,
-    default: Vec<ControllerKind>,
+    default: Vec<impl Into<Law>>,
     registry: &Registry,
-) -> anyhow::Result<Vec<ControllerKind>> {
-    if spec == "all" {
-        return Ok(default);
+) -> anyhow::Result<Vec<Law>> {
+    match spec {
+        "all" => Ok(default.into_iter().map(Into::into).collect()),
+        spec => parse_controllers(spec, registry),
     }
-    parse_controllers(spec, registry)?
-        .into_iter()
-        .map(|law| match law {
-            Law::Builtin(kind) => Ok(kind),
-            other => bail!(
-                "the studies run the built-in laws; use `run` for '{}'",
-                other.name()
-            ),
-        })
-        .collect()
 }
 
 /// The laws of a `--controller` list: `all`, or comma-separated names, of which an

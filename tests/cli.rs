@@ -166,7 +166,7 @@ fn a_campaign_with_a_divergence_reports_it_and_goes_on() {
 fn bad_command_lines_get_one_line_errors() {
     assert_eq!(
         error_of(&["--controller", "pid"], 1),
-        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
+        "flexjoint: unknown controller 'pid' (expected all, external:CMD or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
     );
     let engine = error_of(&["--engine", "bullet"], 2);
     assert!(
@@ -241,7 +241,7 @@ fn bad_study_options_get_one_line_errors() {
     );
     assert_eq!(
         error_of(&["noise", "--controller", "pid"], 1),
-        "flexjoint: unknown controller 'pid' (expected all or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
+        "flexjoint: unknown controller 'pid' (expected all, external:CMD or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)"
     );
     assert_eq!(
         error_of(&["robustness", "--effects", "wind"], 1),

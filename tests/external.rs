@@ -88,7 +88,11 @@ fn the_python_port_of_28_gives_the_built_in_trajectory_on_both_engines() {
         panic!("{rows:?}")
     };
     for (builtin, port) in [(builtin_a, port_a), (builtin_m, port_m)] {
-        assert!(port.completed(), "{}", port.describe_status());
+        assert!(
+            port.completed(),
+            "{} (make test installs numpy into .venv)",
+            port.describe_status()
+        );
         assert_eq!(port.trace.as_ref().unwrap().t.len(), 1001);
         let d = max_difference(builtin, port);
         assert!(

@@ -18,8 +18,8 @@ fn the_sampled_data_study_brackets_the_lowest_converging_rate() {
         steps: 6,
         scan_per_decade: 0,
         controllers: vec![
-            ControllerKind::BacksteppingRobust,
-            ControllerKind::Passivity,
+            ControllerKind::BacksteppingRobust.into(),
+            ControllerKind::Passivity.into(),
         ],
         ..Default::default()
     };
@@ -62,22 +62,22 @@ fn torque_roughness_grows_with_the_noise_level_as_the_law_passes_it_through() {
         levels: vec![0.0, 1e-5, 1e-4, 1e-3],
         duration: 2.0,
         controllers: vec![
-            ControllerKind::Passivity,
-            ControllerKind::BacksteppingRobust,
+            ControllerKind::Passivity.into(),
+            ControllerKind::BacksteppingRobust.into(),
         ],
         ..Default::default()
     };
     let setup = study_setup("noise");
     let result = noise::run(&setup, &options).unwrap();
-    for controller in options.controllers.iter().copied() {
-        let (p, increase) = result.growth(controller, "A", variation);
+    for controller in options.controllers.iter().cloned() {
+        let (p, increase) = result.growth(controller.clone(), "A", variation);
         let p = p.unwrap();
         assert!(
             (0.95..=1.05).contains(&p),
             "{controller:?}: Σ|Δu| increase ∝ σ^{p}"
         );
         assert!(increase.unwrap() > 0.0);
-        let (p, _) = result.growth(controller, "A", |r| r.metrics.high_frequency_energy);
+        let (p, _) = result.growth(controller.clone(), "A", |r| r.metrics.high_frequency_energy);
         let p = p.unwrap();
         assert!(
             (1.8..=2.1).contains(&p),
@@ -125,7 +125,7 @@ fn the_robustness_matrix_measures_each_effect_against_the_nominal_run() {
         effects: vec![Effect::Damping(0.01), Effect::Stiffness(1.1)],
         parameter_errors: vec![0.2],
         duration: 2.0,
-        controllers: vec![ControllerKind::Passivity],
+        controllers: vec![ControllerKind::Passivity.into()],
         ..Default::default()
     };
     let result = robustness::run(&study_setup("robustness"), &options).unwrap();

@@ -16,6 +16,7 @@
 
 use std::io::{Read, Write};
 use std::os::fd::AsRawFd;
+use std::os::unix::process::CommandExt;
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
@@ -240,9 +241,12 @@ fn read_by(stdout: &mut ChildStdout, buf: &mut [u8], deadline: Instant) -> Resul
 impl<const N: usize> Process<N> {
     /// Starts the process and exchanges the handshake.
     fn start(&self) -> Result<Link, String> {
+        // In a process group of its own, so that a Ctrl-C at the terminal reaches
+        // flexjoint alone, which then ends the run and closes the controller's input.
         let mut child = Command::new("/bin/sh")
             .arg("-c")
             .arg(format!("exec {}", self.command))
+            .process_group(0)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())

@@ -150,6 +150,19 @@ impl From<ControllerKind> for Law {
     }
 }
 
+/// Two laws are equal when they are the same built-in, the same registered name or the
+/// same external command.
+impl PartialEq for Law {
+    fn eq(&self, other: &Law) -> bool {
+        match (self, other) {
+            (Law::Builtin(a), Law::Builtin(b)) => a == b,
+            (Law::Registered(a), Law::Registered(b)) => a.name == b.name,
+            (Law::External(a), Law::External(b)) => a == b,
+            _ => false,
+        }
+    }
+}
+
 impl PartialEq<ControllerKind> for Law {
     fn eq(&self, kind: &ControllerKind) -> bool {
         matches!(self, Law::Builtin(k) if k == kind)

@@ -12,7 +12,7 @@
 use std::path::PathBuf;
 
 use super::{Setup, StudyError, log_slope, write};
-use crate::control::ControllerKind;
+use crate::control::Law;
 use crate::effects::Effect;
 use crate::experiment::campaign;
 use crate::experiment::{Mode, Timing};
@@ -33,7 +33,7 @@ pub struct Options {
     /// Seed of the noise. Default 1.
     pub seed: u64,
     /// The laws. Default: the rigid baseline and every flexible law.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
 }
 
 impl Default for Options {
@@ -43,7 +43,10 @@ impl Default for Options {
             rate: 1000.0,
             duration: 10.0,
             seed: 1,
-            controllers: super::paper::controllers(),
+            controllers: super::paper::controllers()
+                .into_iter()
+                .map(Law::from)
+                .collect(),
         }
     }
 }
@@ -99,7 +102,8 @@ pub fn run(setup: &Setup, options: &Options) -> Result<Noise, StudyError> {
 
 impl Noise {
     /// The runs of one law at one stiffness set, levels in order.
-    pub fn series(&self, controller: ControllerKind, set: &str) -> Vec<(f64, &Row)> {
+    pub fn series(&self, controller: impl Into<Law>, set: &str) -> Vec<(f64, &Row)> {
+        let controller = controller.into();
         self.runs
             .iter()
             .filter(|(_, r)| r.controller == controller.name() && r.stiffness_set == set)
@@ -111,7 +115,7 @@ impl Noise {
     /// levels of completed runs, and the increase at the largest level.
     pub fn growth(
         &self,
-        controller: ControllerKind,
+        controller: impl Into<Law>,
         set: &str,
         measure: Measure,
     ) -> (Option<f64>, Option<f64>) {
@@ -172,14 +176,14 @@ impl Noise {
             &format!("HF energy increase at σ = {} (N²·m²·s)", sci(largest)),
         ]);
         for set in &sets {
-            for &c in &o.controllers {
+            for c in &o.controllers {
                 let mut row = vec![
                     c.name().into(),
                     c.equation().into(),
                     figures::diag(&set.stiffness),
                 ];
                 for (_, _, measure) in MEASURES {
-                    let (p, increase) = self.growth(c, &set.name, measure);
+                    let (p, increase) = self.growth(c.clone(), &set.name, measure);
                     row.push(p.map_or("–".into(), |p| format!("{p:.2}")));
                     row.push(increase.map_or("–".into(), sci));
                 }
@@ -212,10 +216,10 @@ impl Noise {
                     .controllers
                     .iter()
                     .enumerate()
-                    .map(|(i, &c)| Series {
+                    .map(|(i, c)| Series {
                         label: format!("{} {}", c.equation(), c.name()),
                         points: self
-                            .series(c, &set.name)
+                            .series(c.clone(), &set.name)
                             .into_iter()
                             .filter(|(s, r)| *s > 0.0 && !r.diverged())
                             .map(|(s, r)| (s, measure(r)))

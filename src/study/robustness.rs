@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 
 use super::{Setup, StudyError, write};
-use crate::control::ControllerKind;
+use crate::control::Law;
 use crate::effects::Effect;
 use crate::experiment::campaign::{self, Engines};
 use crate::experiment::{Mode, Timing};
@@ -33,7 +33,7 @@ pub struct Options {
     /// The laws. Default: the paper's five flexible laws and the adaptive law (50). The
     /// rigid baseline has no nominal run here: on MuJoCo it drives the flexible arm (and
     /// diverges, non-collocated), while its analytic side is the rigid robot.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
 }
 
 impl Default for Options {
@@ -43,7 +43,7 @@ impl Default for Options {
             parameter_errors: vec![0.5, -0.5],
             rate: 1000.0,
             duration: 10.0,
-            controllers: super::flexible_laws(),
+            controllers: super::flexible_laws().into_iter().map(Law::from).collect(),
         }
     }
 }
@@ -152,11 +152,12 @@ impl Robustness {
     /// The ratio of a law at a stiffness set in the column labelled `label`.
     pub fn ratio_of(
         &self,
-        controller: ControllerKind,
+        controller: impl Into<Law>,
         set: &str,
         label: &str,
         measure: Measure,
     ) -> Option<f64> {
+        let controller = controller.into();
         let column = self.columns.iter().position(|c| c.label == label)?;
         let index = self.rows[0]
             .iter()

@@ -10,7 +10,7 @@
 use std::path::PathBuf;
 
 use super::{Setup, StudyError, paper_order, write};
-use crate::control::ControllerKind;
+use crate::control::{self, ControllerKind};
 use crate::experiment::{self, ForDof, Mode, Timing, dispatch};
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
@@ -35,7 +35,7 @@ pub struct Options {
     /// Rates of the error scan per decade (0: no scan). Default 3.
     pub scan_per_decade: usize,
     /// The laws. Default: the rigid baseline and every flexible law.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<control::Law>,
 }
 
 impl Default for Options {
@@ -49,6 +49,7 @@ impl Default for Options {
             scan_per_decade: 3,
             controllers: std::iter::once(ControllerKind::SlotineLi)
                 .chain(paper_order())
+                .map(control::Law::from)
                 .collect(),
         }
     }
@@ -111,7 +112,7 @@ impl Threshold {
 #[derive(Clone, Debug)]
 pub struct Law {
     /// The law.
-    pub controller: ControllerKind,
+    pub controller: control::Law,
     /// The stiffness set.
     pub stiffness: StiffnessSet,
     /// Its lowest converging rate.
@@ -152,7 +153,7 @@ impl Study<'_> {
     /// One sampled run at `rate`.
     fn probe<const N: usize>(
         &self,
-        controller: ControllerKind,
+        controller: &control::Law,
         set: &StiffnessSet,
         rate: f64,
     ) -> Result<Row, StudyError> {
@@ -161,15 +162,15 @@ impl Study<'_> {
             ..Timing::paper(Mode::Sampled)
         };
         let request = self.setup.request(
-            vec![controller],
+            vec![controller.clone()],
             vec![set.clone()],
             timing,
             self.options.duration,
         );
-        let scenario = request.scenario::<N>(controller, set)?;
+        let scenario = request.scenario::<N>(controller.clone(), set)?;
         let outcome = experiment::run(&scenario, &mut ())?;
         Ok(Row::new(
-            controller,
+            controller.clone(),
             set,
             self.setup.plane,
             &timing,
@@ -185,7 +186,7 @@ impl Study<'_> {
     /// Bisection on log(rate) between `min_rate` and `max_rate`.
     fn threshold<const N: usize>(
         &self,
-        controller: ControllerKind,
+        controller: &control::Law,
         set: &StiffnessSet,
     ) -> Result<Threshold, StudyError> {
         let o = self.options;
@@ -217,15 +218,15 @@ impl ForDof for Study<'_> {
 
     fn call<const N: usize>(self) -> Self::Output {
         let sets = self.setup.stiffness_sets();
-        let pairs: Vec<(ControllerKind, &StiffnessSet)> = sets
+        let pairs: Vec<(&control::Law, &StiffnessSet)> = sets
             .iter()
-            .flat_map(|s| self.options.controllers.iter().map(move |&c| (c, s)))
+            .flat_map(|s| self.options.controllers.iter().map(move |c| (c, s)))
             .collect();
         let rates = self.options.scan_rates();
         // Every run is its own task: the costly fast rates spread over the cores.
         enum Task<'a> {
-            Threshold(ControllerKind, &'a StiffnessSet),
-            Scan(ControllerKind, &'a StiffnessSet, f64),
+            Threshold(&'a control::Law, &'a StiffnessSet),
+            Scan(&'a control::Law, &'a StiffnessSet, f64),
         }
         let tasks: Vec<Task> = pairs
             .iter()
@@ -248,7 +249,7 @@ impl ForDof for Study<'_> {
         for (task, result) in tasks.iter().zip(done) {
             match (task, result?) {
                 (Task::Threshold(c, s), Done::Threshold(threshold)) => laws.push(Law {
-                    controller: *c,
+                    controller: (*c).clone(),
                     stiffness: (*s).clone(),
                     threshold,
                     scan: Vec::new(),
@@ -270,10 +271,11 @@ impl ForDof for Study<'_> {
 
 impl Sampling {
     /// The law at a stiffness set.
-    pub fn law(&self, controller: ControllerKind, set: &str) -> Option<&Law> {
+    pub fn law(&self, controller: impl Into<control::Law>, set: &str) -> Option<&Law> {
+        let controller = controller.into();
         self.laws
             .iter()
-            .find(|l| l.controller == controller && l.stiffness.name == set)
+            .find(|l| l.controller.name() == controller.name() && l.stiffness.name == set)
     }
 
     /// Writes `sampling.png`, `sampling.md` and `sampling.csv` into the study's folder.
