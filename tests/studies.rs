@@ -69,7 +69,7 @@ fn torque_roughness_grows_with_the_noise_level_as_the_law_passes_it_through() {
     };
     let setup = study_setup("noise");
     let result = noise::run(&setup, &options).unwrap();
-    for controller in options.controllers.iter().cloned() {
+    for controller in &options.controllers {
         let (p, increase) = result.growth(controller.clone(), "A", variation);
         let p = p.unwrap();
         assert!(

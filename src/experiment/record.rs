@@ -132,7 +132,7 @@ impl Trace {
         }
     }
 
-    /// (t, series[joint]) points, for a chart.
+    /// (t, series\[joint\]) points, for a chart.
     pub fn points(&self, series: &[Vec<f64>], joint: usize) -> Vec<(f64, f64)> {
         self.t
             .iter()

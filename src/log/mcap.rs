@@ -23,7 +23,7 @@
 //! Metadata records: `flexjoint` (version, git revision, command line, model files and
 //! their sha256, plane, mode, rates, integrator, duration, seed, effects, epoch), at the
 //! start; `run <run>` (law, equation, stiffness, gains) and `summary <run>/<engine>`,
-//! after the last message (see [`write_all`]). Attachments: the URDF, the TOML and the
+//! after the last message (see `write_all`). Attachments: the URDF, the TOML and the
 //! MJCF files of the robot.
 //!
 //! When the file is closed, the Foxglove layout of the runs it holds is written beside

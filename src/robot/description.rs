@@ -166,7 +166,7 @@ pub enum ModelError {
     Duplicate {
         /// The file.
         path: PathBuf,
-        /// What is named ("stiffness set", "[[joints]] entry for joint").
+        /// What is named ("stiffness set", "\[\[joints\]\] entry for joint").
         what: &'static str,
         /// The name.
         name: String,

@@ -22,7 +22,7 @@ use crate::scalar::Real;
 /// The constants of link i that the recursions read, precomputed from its [`Link`].
 ///
 /// The rotation of link i's frame in its parent's is R(q) = E Rot(a, q)
-/// = cos q (E − E a aᵀ) + sin q E [a]× + E a aᵀ (Rodrigues, with the joint origin's
+/// = cos q (E − E a aᵀ) + sin q E \[a\]× + E a aᵀ (Rodrigues, with the joint origin's
 /// rotation E folded in), so that one evaluation costs two products per entry.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Body {
@@ -205,7 +205,7 @@ impl<const N: usize> Chain<N> {
     ///
     /// Inward, the composite body of links i..n has mass M_i, first moment h_i and inertia
     /// I_i about link i's origin; a child's are moved into the parent's frame by
-    /// h ← R h_c + M_c t, I ← R I_c Rᵀ + [R h_c]ᵀ[t] + [t]ᵀ[R h_c] + M_c [t]ᵀ[t].
+    /// h ← R h_c + M_c t, I ← R I_c Rᵀ + \[R h_c\]ᵀ\[t\] + \[t\]ᵀ\[R h_c\] + M_c \[t\]ᵀ\[t\].
     /// Column i: the composite body accelerated about a_i at unit rate carries the force
     /// a_i × h_i and the moment I_i a_i; D_ji is that moment, carried inwards to joint j,
     /// projected on a_j.
