@@ -1,4 +1,8 @@
 //! The command line: clap types, and their validation into library requests.
+//!
+//! It is part of the library so that a crate with laws of its own gets every command
+//! for them: its `main` registers the laws and hands the [`Registry`] to [`main`] (the
+//! `flexjoint` binary does the same with the built-ins only).
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -8,26 +12,28 @@ use std::sync::atomic::AtomicUsize;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+use clap::error::ErrorKind;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use flexjoint::control::ControllerKind;
-use flexjoint::effects::Effect;
-use flexjoint::engine::continuous::{Integrator, Method};
-use flexjoint::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
-use flexjoint::experiment::{Mode, Progress, Stop, Timing};
-use flexjoint::report::{self, number};
-use flexjoint::robot::meshes::PackagePath;
-use flexjoint::robot::mjcf::{self, Variant};
-use flexjoint::robot::{Description, Plane};
-use flexjoint::study::{self, Setup};
+use crate::control::law::EXTERNAL_PREFIX;
+use crate::control::{Law, Registry};
+use crate::effects::Effect;
+use crate::engine::continuous::{Integrator, Method};
+use crate::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
+use crate::experiment::{Mode, Progress, Stop, Timing};
+use crate::report::{self, number};
+use crate::robot::meshes::PackagePath;
+use crate::robot::mjcf::{self, Variant};
+use crate::robot::{Description, Plane};
+use crate::study::{self, Setup};
 
 /// Validation harness for flexible-joint robot controllers (Brogliato, Ortega & Lozano 1995).
 ///
 /// Without a subcommand, the options are those of `run`.
 #[derive(Debug, Parser)]
 #[command(name = "flexjoint", version, args_conflicts_with_subcommands = true)]
-pub struct Cli {
+struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
     #[command(flatten)]
@@ -375,20 +381,77 @@ struct RunArgs {
     out: PathBuf,
 }
 
-/// Exit code of a single run that diverged (its outputs are written).
+/// Exit code of a single run that diverged or whose controller failed (its outputs are
+/// written).
 const DIVERGED: u8 = 3;
 
+/// Parses the process's command line and runs it with the laws of `registry`; errors
+/// are one line on stderr, with exit code 2 for usage errors, 1 for the others and 3
+/// for a single run that diverged or whose controller failed.
+///
+/// A crate with laws of its own calls it from its `main`:
+///
+/// ```no_run
+/// # use flexjoint::control::{Controller, Gains, Registry, UserLaw};
+/// # use flexjoint::robot::FlexibleJointRobot;
+/// # struct MyLaw;
+/// # impl UserLaw for MyLaw {
+/// #     fn build<const N: usize>(&self, m: &FlexibleJointRobot<N>, g: &Gains<N>)
+/// #         -> Box<dyn Controller<N>> { flexjoint::control::ControllerKind::Passivity.build(m, g) }
+/// # }
+/// fn main() -> std::process::ExitCode {
+///     match Registry::builtin().register("my-law", MyLaw) {
+///         Ok(registry) => flexjoint::cli::main(&registry),
+///         Err(e) => {
+///             eprintln!("{e}");
+///             std::process::ExitCode::FAILURE
+///         }
+///     }
+/// }
+/// ```
+pub fn main(registry: &Registry) -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            say(&format!("flexjoint: {}", one_line(&e.to_string())));
+            return ExitCode::from(2);
+        }
+    };
+    match execute(cli, registry) {
+        Ok(code) => code,
+        Err(e) => {
+            say(&format!("flexjoint: {e:#}"));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// clap's usage errors on one line, without the "error:" prefix and the help hint.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .map(|l| l.strip_prefix("error: ").unwrap_or(l))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// Runs the parsed command line.
-pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
+fn execute(cli: Cli, registry: &Registry) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Some(Command::Run(args)) => run(args),
+        Some(Command::Run(args)) => run(args, registry),
         Some(Command::Paper(args)) => paper(args),
-        Some(Command::Noise(args)) => noise(args),
-        Some(Command::Robustness(args)) => robustness(args),
-        Some(Command::Sampling(args)) => sampling(args),
+        Some(Command::Noise(args)) => noise(args, registry),
+        Some(Command::Robustness(args)) => robustness(args, registry),
+        Some(Command::Sampling(args)) => sampling(args, registry),
         Some(Command::Passivity(args)) => passivity(args),
         Some(Command::Model(ModelCommand::Mjcf(args))) => mjcf(args),
-        None => run(cli.run),
+        None => run(cli.run, registry),
     }
 }
 
@@ -431,7 +494,7 @@ fn load_model(path: Option<&Path>, packages: &[PathBuf]) -> anyhow::Result<Descr
 
 /// Writes one line to standard error (a closed stderr is ignored: there is nowhere left
 /// to say anything).
-pub fn say(line: &str) {
+fn say(line: &str) {
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
@@ -487,7 +550,16 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
         step_budget: args.step_budget,
         controllers: match args.continuity_controller.as_str() {
             "paper" => study::paper_order(),
-            list => parse_controllers(list)?,
+            list => parse_controllers(list, &Registry::builtin())?
+                .into_iter()
+                .map(|law| match law {
+                    Law::Builtin(kind) => Ok(kind),
+                    other => bail!(
+                        "--continuity-controller takes the built-in laws, got '{}'",
+                        other.name()
+                    ),
+                })
+                .collect::<anyhow::Result<_>>()?,
         },
         ..Default::default()
     };
@@ -508,7 +580,7 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     files.extend(adaptation.write(&setup)?);
     if !args.no_mcap {
         let mcap = setup.file("paper.mcap")?;
-        let layout = flexjoint::log::layout::path(&mcap);
+        let layout = crate::log::layout::path(&mcap);
         files.extend([mcap, layout]);
     }
     let mut text = study::paper::metrics_table(&rows).markdown();
@@ -536,7 +608,7 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
-fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
+fn noise(args: NoiseArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--rate", args.rate, args.duration)?;
     if let Some(bad) = args.levels.iter().find(|l| !(**l >= 0.0 && l.is_finite())) {
@@ -551,6 +623,7 @@ fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
         controllers: study_controllers(
             &args.controller,
             study::noise::Options::default().controllers,
+            registry,
         )?,
     };
     let setup = args.study.setup("noise")?;
@@ -559,7 +632,7 @@ fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
-fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
+fn robustness(args: RobustnessArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--rate", args.rate, args.duration)?;
     for &e in &args.parameter_error {
@@ -586,6 +659,7 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
         controllers: study_controllers(
             &args.controller,
             study::robustness::Options::default().controllers,
+            registry,
         )?,
     };
     let setup = args.study.setup("robustness")?;
@@ -622,7 +696,7 @@ fn passivity(args: PassivityArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
-fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
+fn sampling(args: SamplingArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--min-rate", args.min_rate, args.duration)?;
     positive("--tolerance", args.tolerance)?;
@@ -642,6 +716,7 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
         controllers: study_controllers(
             &args.controller,
             study::sampling::Options::default().controllers,
+            registry,
         )?,
         ..Default::default()
     };
@@ -695,9 +770,9 @@ fn mjcf(args: MjcfArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let format = args.format;
-    let mut request = args.validate()?;
+    let mut request = args.validate(registry)?;
     let bar = progress_bar(&request);
     request.progress = Progress::new(bar.clone());
     let rows = campaign::execute(&request);
@@ -713,7 +788,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                 text += &format!(
                     "recording: {} (open it in Foxglove with the layout {} beside it)\n",
                     path.display(),
-                    flexjoint::log::layout::path(path).display()
+                    crate::log::layout::path(path).display()
                 );
             }
             text
@@ -725,12 +800,12 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         return Ok(code);
     }
     // A single run (one law at one stiffness, on one engine or two in lockstep) that
-    // diverged is a failed command, and so is a campaign whose every run diverged; in
-    // other campaigns a divergence is a result among others.
+    // diverged or whose controller failed is a failed command, and so is a campaign whose
+    // every run did; in other campaigns these are results among others.
     let single = request.controllers.len() == 1 && request.stiffness_sets.len() == 1;
-    let diverged: Vec<&report::Row> = rows.iter().filter(|r| r.diverged()).collect();
-    if single && !diverged.is_empty() {
-        for r in diverged {
+    let ended: Vec<&report::Row> = rows.iter().filter(|r| r.diverged() || r.failed()).collect();
+    if single && !ended.is_empty() {
+        for r in ended {
             say(&format!(
                 "flexjoint: the {} run of {} {}; its outputs are written",
                 r.engine,
@@ -740,9 +815,13 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         return Ok(ExitCode::from(DIVERGED));
     }
-    if !rows.is_empty() && diverged.len() == rows.len() {
+    if !rows.is_empty() && ended.len() == rows.len() {
+        let what = match ended.iter().all(|r| r.diverged()) {
+            true => "diverged",
+            false => "diverged or failed",
+        };
         say(&format!(
-            "flexjoint: every run diverged ({} runs); their outputs are written",
+            "flexjoint: every run {what} ({} runs); their outputs are written",
             rows.len()
         ));
         return Ok(ExitCode::from(DIVERGED));
@@ -769,7 +848,7 @@ fn progress_bar(request: &Request) -> ProgressBar {
 
 impl RunArgs {
     /// The second validation stage: files loaded, names resolved, numbers checked.
-    fn validate(self) -> anyhow::Result<Request> {
+    fn validate(self, registry: &Registry) -> anyhow::Result<Request> {
         control_grid("--rate", self.rate, self.duration)?;
         positive("--dt", self.dt)?;
         positive("--rtol", self.rtol)?;
@@ -780,7 +859,7 @@ impl RunArgs {
         }
         parameter_error(self.parameter_error)?;
         let description = load_model(self.model.as_deref(), &self.package_path)?;
-        let controllers = parse_controllers(&self.controller)?;
+        let controllers = parse_controllers(&self.controller, registry)?;
         let stiffness_sets: Vec<_> = if self.stiffness.is_empty() {
             description.default_stiffness_sets()
         } else {
@@ -797,7 +876,11 @@ impl RunArgs {
                 controllers.len()
             ),
             Some(None) => {
-                let name = format!("{}-{}.csv", description.name, controllers[0].name());
+                let name = format!(
+                    "{}-{}.csv",
+                    description.name,
+                    file_safe(controllers[0].name())
+                );
                 Some(output_folder(&self.out)?.join(name))
             }
             Some(Some(path)) => Some(path),
@@ -942,34 +1025,43 @@ fn positive(option: &str, value: f64) -> anyhow::Result<()> {
 /// A study's `--controller`: `all` is the study's own set (`default`), else the named laws.
 fn study_controllers(
     spec: &str,
-    default: Vec<ControllerKind>,
-) -> anyhow::Result<Vec<ControllerKind>> {
-    if spec == "all" {
-        Ok(default)
-    } else {
-        parse_controllers(spec)
+    default: Vec<impl Into<Law>>,
+    registry: &Registry,
+) -> anyhow::Result<Vec<Law>> {
+    match spec {
+        "all" => Ok(default.into_iter().map(Into::into).collect()),
+        spec => parse_controllers(spec, registry),
     }
 }
 
-fn parse_controllers(spec: &str) -> anyhow::Result<Vec<ControllerKind>> {
+/// The laws of a `--controller` list: `all`, or comma-separated names, of which an
+/// `external:CMD` takes the rest of the list (its command may hold commas).
+fn parse_controllers(spec: &str, registry: &Registry) -> anyhow::Result<Vec<Law>> {
     if spec == "all" {
-        return Ok(ControllerKind::ALL.to_vec());
+        return Ok(registry.all());
     }
-    let controllers = spec
-        .split(',')
-        .map(|name| {
-            ControllerKind::from_name(name.trim()).with_context(|| {
-                let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-                format!(
-                    "unknown controller '{}' (expected all or one of {})",
-                    name.trim(),
-                    known.join(", ")
-                )
-            })
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    unique("--controller", &controllers, |c| c.name())?;
+    let mut controllers = Vec::new();
+    let mut rest = spec;
+    while !rest.is_empty() {
+        let (name, tail) = match rest.trim_start().starts_with(EXTERNAL_PREFIX) {
+            true => (rest, ""),
+            false => rest.split_once(',').unwrap_or((rest, "")),
+        };
+        controllers.push(registry.law(name.trim())?);
+        rest = tail;
+    }
+    unique("--controller", &controllers, |c| c.name().to_string())?;
     Ok(controllers)
+}
+
+/// A law's name as part of a file name: `/`, spaces and the like become `_`.
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| match c.is_ascii_alphanumeric() || "-_.".contains(c) {
+            true => c,
+            false => '_',
+        })
+        .collect()
 }
 
 /// Creates the output folder if needed.

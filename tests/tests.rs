@@ -7,6 +7,7 @@ mod cli;
 mod conclusion;
 mod convergence;
 mod defects;
+mod external;
 mod jets;
 mod kernels;
 mod model;
