@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use flexjoint::control::Registry;
 use flexjoint::experiment::matrix::Campaign;
 use flexjoint::experiment::store::{self, COLUMNS, Execution, Shard};
 use flexjoint::log::table::Cell;
@@ -30,7 +31,7 @@ fn campaign(dir: &Path, body: &str) -> PathBuf {
 fn load_error(body: &str) -> String {
     let dir = scratch("campaign-errors");
     let path = campaign(&dir, body);
-    match Campaign::load(&path) {
+    match Campaign::load(&path, &Registry::builtin()) {
         Ok(_) => panic!("{body} loaded"),
         Err(e) => e
             .to_string()
@@ -43,7 +44,7 @@ fn a_campaign_file_with_bad_values_is_refused_with_the_key_named() {
     let cases = [
         (
             "[matrix]\ncontroller = [\"pasivity\"]\n",
-            "c.toml: matrix.controller: unknown controller 'pasivity' (expected one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping)",
+            "c.toml: matrix.controller: unknown controller 'pasivity' (expected all, external:CMD or one of slotine-li, decoupling, backstepping, backstepping-robust, passivity-lb, passivity, adaptive-backstepping, composite, tomei, dlr)",
         ),
         (
             "[matrix]\ncontroller = []\n",
@@ -125,11 +126,11 @@ fn the_command_refuses_a_bad_file_on_one_line() {
 
 #[test]
 fn run_ids_are_stable_distinct_and_independent_of_position() {
-    let c = Campaign::load(&check_file()).unwrap();
+    let c = Campaign::load(&check_file(), &Registry::builtin()).unwrap();
     let runs = c.runs();
     assert_eq!(runs.len(), 16);
     let ids: Vec<String> = runs.iter().map(|r| r.id()).collect();
-    let again: Vec<String> = Campaign::load(&check_file())
+    let again: Vec<String> = Campaign::load(&check_file(), &Registry::builtin())
         .unwrap()
         .runs()
         .iter()
@@ -145,7 +146,7 @@ fn run_ids_are_stable_distinct_and_independent_of_position() {
     let text = std::fs::read_to_string(check_file())
         .unwrap()
         .replace("draws = 4", "draws = 6");
-    let grown = Campaign::load(&campaign(&dir, &text)).unwrap().runs();
+    let grown = Campaign::load(&campaign(&dir, &text), &Registry::builtin()).unwrap().runs();
     assert_eq!(grown.len(), 24);
     for r in &runs {
         assert!(
@@ -158,7 +159,7 @@ fn run_ids_are_stable_distinct_and_independent_of_position() {
 
 #[test]
 fn draws_are_seeded_bounded_and_common_to_every_cell() {
-    let runs = Campaign::load(&check_file()).unwrap().runs();
+    let runs = Campaign::load(&check_file(), &Registry::builtin()).unwrap().runs();
     for r in &runs {
         let d = r.draw.as_ref().unwrap();
         assert_eq!(d.link_errors.len(), 2);
@@ -179,7 +180,7 @@ fn draws_are_seeded_bounded_and_common_to_every_cell() {
 
 /// Runs `check.toml` into `out` (in process), whole or one shard.
 fn execute(out: &Path, shard: Shard) -> store::Summary {
-    let c = Campaign::load(&check_file()).unwrap();
+    let c = Campaign::load(&check_file(), &Registry::builtin()).unwrap();
     store::execute(
         &c,
         &Execution {
@@ -317,7 +318,7 @@ fn shards_merge_into_the_unsharded_table_byte_for_byte() {
         line,
         "flexjoint: merge: 5 of the 16 runs are in none of the folders (the first: run 2, id "
             .to_string()
-            + &Campaign::load(&check_file()).unwrap().runs()[2].id()
+            + &Campaign::load(&check_file(), &Registry::builtin()).unwrap().runs()[2].id()
             + ")"
     );
     let merged = dir.join("merged");
@@ -517,9 +518,9 @@ fn the_slurm_scripts_run_every_shard_and_merge_them() {
 #[test]
 fn the_shipped_campaigns_load_with_their_stated_sizes() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns");
-    let robustness = Campaign::load(&root.join("robustness.toml")).unwrap();
+    let robustness = Campaign::load(&root.join("robustness.toml"), &Registry::builtin()).unwrap();
     assert_eq!(robustness.runs().len(), 6 * 2 * (1 + 9 + 2));
-    let mc = Campaign::load(&root.join("monte-carlo.toml")).unwrap();
+    let mc = Campaign::load(&root.join("monte-carlo.toml"), &Registry::builtin()).unwrap();
     let runs = mc.runs();
     assert_eq!(runs.len(), 1008);
     assert!(runs.iter().all(|r| {

@@ -5,15 +5,20 @@ mod util;
 mod adaptive;
 mod campaigns;
 mod cli;
+mod conclusion;
 mod convergence;
 mod defects;
+mod external;
 mod jets;
 mod kernels;
 mod model;
 #[cfg(feature = "mujoco")]
 mod mujoco;
 mod paper;
+mod passivity;
 mod recording;
 mod reference;
+#[cfg(feature = "mujoco")]
+mod robots;
 mod studies;
 mod theorems;

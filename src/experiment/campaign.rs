@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use nalgebra::SVector;
 use rayon::prelude::*;
 
 use super::record::{Tee, Trace};
@@ -12,7 +13,7 @@ use super::{
     ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Scenario, Stop, Timing,
     dispatch, run,
 };
-use crate::control::{ControllerKind, Gains};
+use crate::control::{Gains, Law};
 use crate::effects::Effect;
 use crate::log::csv::CsvRecorder;
 use crate::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
@@ -51,7 +52,7 @@ pub struct Request {
     /// The simulators.
     pub engines: Engines,
     /// The laws to run.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
     /// The stiffness sets to run each law at.
     pub stiffness_sets: Vec<StiffnessSet>,
     /// Plane of motion.
@@ -137,7 +138,7 @@ fn file_key(path: &Path) -> PathBuf {
 /// One run of a campaign: which law at which stiffness.
 #[derive(Clone, Debug)]
 struct RunSpec {
-    controller: ControllerKind,
+    controller: Law,
     stiffness: StiffnessSet,
     /// Position in the request's order.
     order: usize,
@@ -161,6 +162,17 @@ impl Request {
             return options(format!(
                 "effect '{}' changes the MuJoCo model: use --engine mujoco or both",
                 e.name()
+            ));
+        }
+        if self.timing.mode == Mode::Continuous
+            && let Some(law) = self
+                .controllers
+                .iter()
+                .find(|c| matches!(c, Law::External(_)))
+        {
+            return options(format!(
+                "controller '{}' is asked once per control period, under a zero-order hold: use --mode sampled",
+                law.name()
             ));
         }
         if self.timing.mode == Mode::Continuous && !self.effects.is_empty() {
@@ -220,7 +232,7 @@ impl Request {
         }
         if let Some(path) = &self.csv {
             for spec in &specs {
-                let streams = self.streams(spec.controller);
+                let streams = self.streams(&spec.controller);
                 for &engine in &streams {
                     outputs.push((
                         "--csv",
@@ -271,7 +283,7 @@ impl Request {
     fn specs(&self) -> Vec<RunSpec> {
         self.stiffness_sets
             .iter()
-            .flat_map(|s| self.controllers.iter().map(move |&c| (c, s)))
+            .flat_map(|s| self.controllers.iter().map(move |c| (c.clone(), s)))
             .enumerate()
             .map(|(order, (controller, s))| RunSpec {
                 controller,
@@ -285,17 +297,25 @@ impl Request {
     /// it: arm.md's start, the request's reference, timing, effects and parameter error.
     pub fn scenario<const N: usize>(
         &self,
-        controller: ControllerKind,
+        controller: impl Into<Law>,
         stiffness: &StiffnessSet,
     ) -> Result<Scenario<N>, CampaignError> {
+        let controller = controller.into();
         let plant = self
             .description
             .robot::<N>(self.plane, &stiffness.stiffness)?;
         let gains = Gains::new(&plant, &self.description.gains)?;
         let reference = match self.reference {
+            _ if controller.is_regulator() => Reference::rest_to_rest(self.duration / 2.0),
             ReferenceKind::Sinusoid => Reference::paper(),
             ReferenceKind::RestToRest => Reference::rest_to_rest(self.duration / 2.0),
-        };
+        }
+        .about(&SVector::from_column_slice(
+            &self.description.reference_center,
+        ));
+        let start = Scenario::paper_start(&plant, &reference);
+        self.description
+            .check_limits(&reference, &start.q1, self.duration)?;
         let model = plant.with_link_scales(&std::array::from_fn(|i| {
             (1.0 + self.parameter_error) * (1.0 + self.link_errors.get(i).copied().unwrap_or(0.0))
         }));
@@ -304,12 +324,18 @@ impl Request {
             .fits(&model, &gains)
             .map_err(|e| CampaignError::Options(format!("{}: {e}", controller.name())))?;
         Ok(Scenario {
-            start: Scenario::paper_start(&plant, &reference),
+            start,
             model,
             plant,
             gains,
             reference,
             controller,
+            joints: self
+                .description
+                .joint_names()
+                .into_iter()
+                .map(String::from)
+                .collect(),
             duration: self.duration,
             timing: self.timing,
             limits: Limits::default(),
@@ -321,7 +347,7 @@ impl Request {
     }
 
     /// The engines whose rows a run of `controller` reports (and whose streams CSV writes).
-    fn streams(&self, controller: ControllerKind) -> Vec<&'static str> {
+    fn streams(&self, controller: &Law) -> Vec<&'static str> {
         match self.engines {
             Engines::Analytic if controller.is_rigid() => vec!["rigid"],
             Engines::Analytic => vec!["analytic"],
@@ -414,7 +440,7 @@ impl Request {
 
     /// The rows of a run that a stop request kept from starting: interrupted at 0 s.
     fn not_started(&self, spec: &RunSpec) -> Vec<Row> {
-        self.streams(spec.controller)
+        self.streams(&spec.controller)
             .into_iter()
             .map(|engine| self.row(spec, Outcome::not_started(engine)))
             .collect()
@@ -423,13 +449,31 @@ impl Request {
     /// The row of one of `spec`'s streams that ended with `outcome`.
     fn row(&self, spec: &RunSpec, outcome: Outcome) -> Row {
         Row::new(
-            spec.controller,
+            spec.controller.clone(),
             &spec.stiffness,
             self.plane,
             &self.timing,
             self.duration,
             outcome,
         )
+    }
+
+    /// Runs `scenario` (one of this request's, e.g. with another start) on the request's
+    /// engines at `stiffness`, feeding `recorder`: for studies that observe the runs
+    /// themselves. Returns its rows.
+    pub fn run_scenario<const N: usize>(
+        &self,
+        scenario: &Scenario<N>,
+        stiffness: &StiffnessSet,
+        recorder: &mut dyn Recorder<N>,
+    ) -> Result<Vec<Row>, CampaignError> {
+        self.check()?;
+        let spec = RunSpec {
+            controller: scenario.controller.clone(),
+            stiffness: stiffness.clone(),
+            order: 0,
+        };
+        self.run_one(&spec, scenario, recorder)
     }
 
     /// Runs one scenario, feeding `recorder`, and returns its rows.
@@ -503,8 +547,8 @@ impl ForDof for Execute<'_> {
                 // Stopped before this run began: its rows say so, and no file is opened.
                 return Ok(request.not_started(spec));
             }
-            let scenario = request.scenario::<N>(spec.controller, &spec.stiffness)?;
-            let streams = request.streams(spec.controller);
+            let scenario = request.scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
+            let streams = request.streams(&spec.controller);
             let mut csv = match &request.csv {
                 Some(path) => streams
                     .iter()
@@ -616,7 +660,7 @@ impl ForDof for Validate<'_> {
 
     fn call<const N: usize>(self) -> Self::Output {
         for spec in self.0.specs() {
-            self.0.scenario::<N>(spec.controller, &spec.stiffness)?;
+            self.0.scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
         }
         Ok(())
     }

@@ -23,7 +23,7 @@ use sha2::{Digest, Sha256};
 
 use super::campaign::{self, CampaignError, Engines, ReferenceKind, Request};
 use super::{Mode, Progress, Stop, Timing};
-use crate::control::ControllerKind;
+use crate::control::{Law, Registry};
 use crate::effects::Effect;
 use crate::report::number;
 use crate::robot::description::{MAX_DOF, ModelError, StiffnessSet};
@@ -201,7 +201,7 @@ pub struct Block {
     /// The robots: indices into [`Campaign::models`].
     pub models: Vec<usize>,
     /// The laws.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
     /// Stiffness sets as written (names or K lists), resolved per model.
     pub stiffness_sets: Option<Vec<String>>,
     /// Each entry a set of effects acting together (empty: none).
@@ -258,8 +258,9 @@ pub struct RunSpec {
     pub model_index: usize,
     /// sha256 of the robot's TOML and URDF texts.
     pub model_hash: String,
-    /// The law.
-    pub controller: ControllerKind,
+    /// The law (its id hashes its name: for `external:CMD`, the command line).
+    #[serde(serialize_with = "law_name")]
+    pub controller: Law,
     /// The stiffness set.
     pub stiffness_set: String,
     /// Its K_i, N·m/rad.
@@ -365,8 +366,8 @@ fn finite_positive(path: &Path, key: &str, values: &[f64]) -> Result<(), MatrixE
 
 impl Campaign {
     /// Reads and checks a campaign file; model paths are relative to its folder (`builtin`
-    /// is the built-in arm2).
-    pub fn load(path: &Path) -> Result<Campaign, MatrixError> {
+    /// is the built-in arm2), law names are those `registry` knows.
+    pub fn load(path: &Path, registry: &Registry) -> Result<Campaign, MatrixError> {
         let text = std::fs::read_to_string(path).map_err(|cause| MatrixError::Read {
             path: path.to_path_buf(),
             cause,
@@ -426,7 +427,7 @@ impl Campaign {
         let mut loaded = Vec::new();
         let blocks = blocks
             .into_iter()
-            .map(|m| parse_block(path, m, &mut loaded))
+            .map(|m| parse_block(path, m, registry, &mut loaded))
             .collect::<Result<Vec<_>, _>>()?;
         let draws = match file.monte_carlo {
             None => None,
@@ -523,7 +524,7 @@ impl Campaign {
                     .collect(),
             };
             for set in &sets {
-                for &controller in &block.controllers {
+                for controller in &block.controllers {
                     for effects in &block.effects {
                         for &parameter_error in &block.parameter_errors {
                             for &reference in &block.references {
@@ -541,7 +542,7 @@ impl Campaign {
                                                         model: model.name.clone(),
                                                         model_index,
                                                         model_hash: model_hash.clone(),
-                                                        controller,
+                                                        controller: controller.clone(),
                                                         stiffness_set: set.name.clone(),
                                                         stiffness: set.stiffness.clone(),
                                                         effects: effects
@@ -623,7 +624,7 @@ impl Campaign {
         Request {
             description,
             engines: self.engines,
-            controllers: vec![run.controller],
+            controllers: vec![run.controller.clone()],
             stiffness_sets: vec![StiffnessSet {
                 name: run.stiffness_set.clone(),
                 stiffness: run.stiffness.clone(),
@@ -691,6 +692,7 @@ impl Campaign {
 fn parse_block(
     path: &Path,
     m: Matrix,
+    registry: &Registry,
     loaded: &mut Vec<(String, Description)>,
 ) -> Result<Block, MatrixError> {
     let folder = path.parent().unwrap_or(Path::new("."));
@@ -710,24 +712,18 @@ fn parse_block(
             Ok(loaded.len() - 1)
         })
         .collect::<Result<Vec<_>, MatrixError>>()?;
-    let controllers = m
-        .controller
-        .iter()
-        .map(|name| {
-            ControllerKind::from_name(name).ok_or_else(|| {
-                let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-                value_error(
-                    path,
-                    "matrix.controller",
-                    format!(
-                        "unknown controller '{name}' (expected one of {})",
-                        known.join(", ")
-                    ),
-                )
+    let controllers = match m.controller.as_slice() {
+        [all] if all == "all" => registry.all(),
+        names => names
+            .iter()
+            .map(|name| {
+                registry
+                    .law(name)
+                    .map_err(|e| value_error(path, "matrix.controller", e.to_string()))
             })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    distinct(path, "matrix.controller", &controllers, |c| c.name())?;
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    distinct(path, "matrix.controller", &controllers, |c| c.name().to_string())?;
     if let Some(sets) = &m.stiffness_set {
         distinct(path, "matrix.stiffness_set", sets, |s| s.clone())?;
         for &model in &models {
@@ -899,6 +895,10 @@ fn distribution(path: &Path, key: &str, d: DistributionSpec) -> Result<Distribut
         }
     };
     Ok(dist)
+}
+
+fn law_name<S: serde::Serializer>(law: &Law, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(law.name())
 }
 
 /// SplitMix64 of a seed and a stream number: independent seeds for independent streams.
