@@ -142,7 +142,9 @@ fn issue14_two_sigterms_inside_one_long_period_leave_closed_outputs() {
         "--csv",
         csv.to_str().unwrap(),
     ]);
-    let ended = signal_once_there(child, &dir.join("run.partial.mcap"), &["TERM", "TERM"]);
+    // The CSV file opens when the run starts (the recording before it): a signal that
+    // came between the two would stop the run before it began, with no CSV to check.
+    let ended = signal_once_there(child, &dir.join("run.partial.csv"), &["TERM", "TERM"]);
     assert_eq!(ended.code, Some(143), "{}", ended.stderr);
     assert_eq!(
         ended.stderr.trim_end(),

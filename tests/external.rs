@@ -299,7 +299,7 @@ fn registry_names_are_checked() {
         registry.law("nope").unwrap_err().to_string(),
         "unknown controller 'nope' (expected all, external:CMD or one of slotine-li, \
          decoupling, backstepping, backstepping-robust, passivity-lb, passivity, \
-         adaptive-backstepping, mine)"
+         adaptive-backstepping, composite, tomei, dlr, mine)"
     );
     assert_eq!(
         registry.law("external: ").unwrap_err(),
