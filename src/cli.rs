@@ -674,18 +674,22 @@ fn noise(args: NoiseArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
         bail!("--levels must be non-negative, got {}", number(*bad));
     }
     unique("--levels", &args.levels, |l| number(*l))?;
+    let setup = args.study.setup("noise")?;
     let options = study::noise::Options {
         levels: args.levels,
         rate: args.rate,
         duration: args.duration,
         seed: args.seed,
-        controllers: study_controllers(
+        controllers: fitting(
+            &setup,
             &args.controller,
-            study::noise::Options::default().controllers,
-            registry,
-        )?,
+            study_controllers(
+                &args.controller,
+                study::noise::Options::default().controllers,
+                registry,
+            )?,
+        ),
     };
-    let setup = args.study.setup("noise")?;
     let result = study::noise::run(&setup, &options)?;
     let files = result.write(&setup)?;
     finish(&setup, &files, started)
@@ -706,6 +710,7 @@ fn robustness(args: RobustnessArgs, registry: &Registry) -> anyhow::Result<ExitC
             .collect::<Result<Vec<_>, _>>()?,
     };
     unique("--effects", &effects, Effect::label)?;
+    let setup = args.study.setup("robustness")?;
     let options = study::robustness::Options {
         effects,
         parameter_errors: args
@@ -715,13 +720,16 @@ fn robustness(args: RobustnessArgs, registry: &Registry) -> anyhow::Result<ExitC
             .collect(),
         rate: args.rate,
         duration: args.duration,
-        controllers: study_controllers(
+        controllers: fitting(
+            &setup,
             &args.controller,
-            study::robustness::Options::default().controllers,
-            registry,
-        )?,
+            study_controllers(
+                &args.controller,
+                study::robustness::Options::default().controllers,
+                registry,
+            )?,
+        ),
     };
-    let setup = args.study.setup("robustness")?;
     let result = study::robustness::run(&setup, &options)?;
     let files = result.write(&setup)?;
     finish(&setup, &files, started)
@@ -766,20 +774,24 @@ fn sampling(args: SamplingArgs, registry: &Registry) -> anyhow::Result<ExitCode>
             number(args.max_rate)
         );
     }
+    let setup = args.study.setup("sampling")?;
     let options = study::sampling::Options {
         min_rate: args.min_rate,
         max_rate: args.max_rate,
         steps: args.steps,
         duration: args.duration,
         tolerance: args.tolerance,
-        controllers: study_controllers(
+        controllers: fitting(
+            &setup,
             &args.controller,
-            study::sampling::Options::default().controllers,
-            registry,
-        )?,
+            study_controllers(
+                &args.controller,
+                study::sampling::Options::default().controllers,
+                registry,
+            )?,
+        ),
         ..Default::default()
     };
-    let setup = args.study.setup("sampling")?;
     let result = study::sampling::run(&setup, &options)?;
     let files = result.write(&setup)?;
     emit(
@@ -1196,6 +1208,32 @@ fn positive(option: &str, value: f64) -> anyhow::Result<()> {
     } else {
         bail!("{option} must be positive, got {}", number(value))
     }
+}
+
+/// The laws of a study's `--controller all` that fit its robot: one that does not (the
+/// adaptive law on the Panda) is left out with a line on stderr instead of failing the
+/// study; a law named explicitly still fails it.
+fn fitting(setup: &Setup, spec: &str, laws: Vec<Law>) -> Vec<Law> {
+    if spec != "all" {
+        return laws;
+    }
+    laws.into_iter()
+        .filter(|law| {
+            let request = setup.request(
+                vec![law.clone()],
+                setup.stiffness_sets(),
+                Timing::paper(Mode::Sampled),
+                1.0,
+            );
+            match campaign::validate(&request) {
+                Ok(()) => true,
+                Err(e) => {
+                    say(&format!("flexjoint: left out of the study: {e}"));
+                    false
+                }
+            }
+        })
+        .collect()
 }
 
 /// A study's `--controller`: `all` is the study's own set (`default`), else the named laws.

@@ -60,7 +60,7 @@ fn a_campaign_file_with_bad_values_is_refused_with_the_key_named() {
         ),
         (
             "[matrix]\ncontroller = [\"passivity\"]\neffects = [\"frction\"]\n",
-            "c.toml: matrix.effects: unknown effect 'frction' (expected one of damping, friction, coupling, stiffness, rotor-inertia, payload, saturation, noise, delay)",
+            "c.toml: matrix.effects: unknown effect 'frction' (expected one of damping, friction, coupling, stiffness, rotor-inertia, payload, saturation, noise, delay, joint-limits)",
         ),
         (
             "[matrix]\ncontroller = [\"passivity\"]\n[monte_carlo]\ndraws = 3\nlink_error = { distribution = \"uniform\", low = 0.3, high = -0.3 }\n",
@@ -146,7 +146,9 @@ fn run_ids_are_stable_distinct_and_independent_of_position() {
     let text = std::fs::read_to_string(check_file())
         .unwrap()
         .replace("draws = 4", "draws = 6");
-    let grown = Campaign::load(&campaign(&dir, &text), &Registry::builtin()).unwrap().runs();
+    let grown = Campaign::load(&campaign(&dir, &text), &Registry::builtin())
+        .unwrap()
+        .runs();
     assert_eq!(grown.len(), 24);
     for r in &runs {
         assert!(
@@ -159,7 +161,9 @@ fn run_ids_are_stable_distinct_and_independent_of_position() {
 
 #[test]
 fn draws_are_seeded_bounded_and_common_to_every_cell() {
-    let runs = Campaign::load(&check_file(), &Registry::builtin()).unwrap().runs();
+    let runs = Campaign::load(&check_file(), &Registry::builtin())
+        .unwrap()
+        .runs();
     for r in &runs {
         let d = r.draw.as_ref().unwrap();
         assert_eq!(d.link_errors.len(), 2);
@@ -318,7 +322,10 @@ fn shards_merge_into_the_unsharded_table_byte_for_byte() {
         line,
         "flexjoint: merge: 5 of the 16 runs are in none of the folders (the first: run 2, id "
             .to_string()
-            + &Campaign::load(&check_file(), &Registry::builtin()).unwrap().runs()[2].id()
+            + &Campaign::load(&check_file(), &Registry::builtin())
+                .unwrap()
+                .runs()[2]
+                .id()
             + ")"
     );
     let merged = dir.join("merged");

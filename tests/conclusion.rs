@@ -211,7 +211,10 @@ fn the_sampling_study_finds_the_rates_of_the_conclusions_laws() {
         max_rate: 1e4,
         steps: 5,
         scan_per_decade: 0,
-        controllers: vec![ControllerKind::Composite.into(), ControllerKind::Tomei.into()],
+        controllers: vec![
+            ControllerKind::Composite.into(),
+            ControllerKind::Tomei.into(),
+        ],
         ..Default::default()
     };
     let result = sampling::run(&crate::util::study_setup("conclusion-sampling"), &options).unwrap();

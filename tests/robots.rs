@@ -362,6 +362,38 @@ fn the_adaptive_law_refuses_the_panda_in_one_line() {
     );
 }
 
+/// A study's `--controller all` leaves out the law that does not fit the robot, with a
+/// line that says so, instead of failing (robustness on the Panda used to fail).
+#[test]
+fn a_study_of_all_laws_on_the_panda_leaves_out_the_adaptive_law() {
+    let out = crate::util::scratch("robots-robustness-all");
+    let run = crate::util::flexjoint(&[
+        "robustness",
+        "--model",
+        "models/panda.toml",
+        "--duration",
+        "0.01",
+        "--effects",
+        "damping",
+        "--parameter-error",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(run.code, 0, "{}", run.stderr);
+    let lines: Vec<&str> = run.stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "{}", run.stderr);
+    assert!(
+        lines[0].starts_with(
+            "flexjoint: left out of the study: adaptive-backstepping: the adaptive law would need about"
+        ),
+        "{}",
+        lines[0]
+    );
+    let table = std::fs::read_to_string(out.join("robustness.md")).unwrap();
+    assert!(table.contains("(28)") && !table.contains("(50)"), "{table}");
+}
+
 #[test]
 fn the_3d_view_draws_the_meshes_by_file_url() {
     let d = description("panda.toml");

@@ -660,7 +660,8 @@ impl ForDof for Validate<'_> {
 
     fn call<const N: usize>(self) -> Self::Output {
         for spec in self.0.specs() {
-            self.0.scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
+            self.0
+                .scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
         }
         Ok(())
     }

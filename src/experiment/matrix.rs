@@ -723,7 +723,9 @@ fn parse_block(
             })
             .collect::<Result<Vec<_>, _>>()?,
     };
-    distinct(path, "matrix.controller", &controllers, |c| c.name().to_string())?;
+    distinct(path, "matrix.controller", &controllers, |c| {
+        c.name().to_string()
+    })?;
     if let Some(sets) = &m.stiffness_set {
         distinct(path, "matrix.stiffness_set", sets, |s| s.clone())?;
         for &model in &models {

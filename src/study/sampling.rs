@@ -202,8 +202,7 @@ impl Study<'_> {
             Timing::paper(Mode::Continuous),
             self.options.duration,
         );
-        let outcome =
-            experiment::run(&request.scenario::<N>(controller.clone(), set)?, &mut ())?;
+        let outcome = experiment::run(&request.scenario::<N>(controller.clone(), set)?, &mut ())?;
         let own = if outcome.divergence.is_none() {
             2.0 * outcome.metrics.final_error
         } else {
