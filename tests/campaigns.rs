@@ -201,10 +201,12 @@ fn bytes(path: PathBuf) -> Vec<u8> {
     std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
+/// The check campaign's Parquet bytes, CSV bytes and rows.
+type Reference = (Vec<u8>, Vec<u8>, Vec<Vec<Cell>>);
+
 /// The check campaign's table, computed once per test binary run.
-fn reference_table() -> &'static (Vec<u8>, Vec<u8>, Vec<Vec<Cell>>) {
-    static TABLE: std::sync::OnceLock<(Vec<u8>, Vec<u8>, Vec<Vec<Cell>>)> =
-        std::sync::OnceLock::new();
+fn reference_table() -> &'static Reference {
+    static TABLE: std::sync::OnceLock<Reference> = std::sync::OnceLock::new();
     TABLE.get_or_init(|| {
         let out = scratch("campaign-reference");
         let summary = execute(&out, Shard::ALL);

@@ -84,7 +84,7 @@ pub enum StoreError {
         /// The run in short.
         label: String,
         /// Why.
-        cause: CampaignError,
+        cause: Box<CampaignError>,
     },
     /// The table could not be written.
     #[error(transparent)]
@@ -303,7 +303,7 @@ pub fn execute(campaign: &Campaign, execution: &Execution) -> Result<Summary, St
             let rows = campaign::execute(&request).map_err(|cause| StoreError::Run {
                 index: run.index,
                 label: run.label(),
-                cause,
+                cause: Box::new(cause),
             })?;
             // A run a signal cut short is not a result: it runs again on the next start.
             if rows.iter().any(|r| r.status == "interrupted") {
