@@ -898,6 +898,7 @@ fn campaign_file(args: CampaignArgs, registry: &Registry) -> anyhow::Result<Exit
             &summary.rows,
             &execution.out,
             &campaign.name,
+            campaign.converged_final_error,
         )?);
     }
     for f in &files {

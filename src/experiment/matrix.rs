@@ -137,6 +137,7 @@ struct DistributionSpec {
 struct OutputSection {
     #[serde(default)]
     mcap: bool,
+    converged_final_error: Option<f64>,
 }
 
 /// A distribution the Monte Carlo draws come from.
@@ -241,6 +242,9 @@ pub struct Campaign {
     pub draws: Option<Draws>,
     /// Write one MCAP recording per run.
     pub mcap: bool,
+    /// Largest final |q̃1| of a run the figures count as converged, rad (`[output]
+    /// converged_final_error`, default [`crate::report::campaign::CONVERGED_FINAL_ERROR`]).
+    pub converged_final_error: f64,
 }
 
 /// One run of a campaign, fully resolved: what its id hashes and its row's scenario
@@ -488,6 +492,17 @@ impl Campaign {
             blocks,
             draws,
             mcap: file.output.mcap,
+            converged_final_error: match file.output.converged_final_error {
+                None => crate::report::campaign::CONVERGED_FINAL_ERROR,
+                Some(e) if e > 0.0 && e.is_finite() => e,
+                Some(e) => {
+                    return Err(value_error(
+                        path,
+                        "output.converged_final_error",
+                        format!("must be positive, got {}", number(e)),
+                    ));
+                }
+            },
         };
         campaign.check()?;
         Ok(campaign)

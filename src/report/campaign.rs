@@ -9,8 +9,10 @@ use super::figures::{self, FigureError, Panel, Series, SeriesLabelPosition};
 use crate::experiment::store::column;
 use crate::log::table::Cell;
 
-/// Largest final |q̃1| of a converged run, rad: the sampling study's default tolerance
-/// (every law ends below 1e-4 on the nominal model).
+/// The default largest final |q̃1| of a converged run, rad: the sampling study's default
+/// tolerance (every law ends below 1e-4 on the nominal model). With errors in the
+/// controllers' model no law ends there (their tracking error is then bounded, not
+/// zero), so a campaign states its own (`[output] converged_final_error`).
 pub const CONVERGED_FINAL_ERROR: f64 = 1e-3;
 
 /// Bins of the perturbation size in the convergence figure.
@@ -40,9 +42,15 @@ struct Point<'a> {
 }
 
 /// The figures of `rows` (a campaign table's rows) written into `out`: none unless the
-/// campaign drew link-parameter errors. Of a lockstep campaign (`engines = both`) the
-/// MuJoCo rows count.
-pub fn figures(rows: &[Vec<Cell>], out: &Path, name: &str) -> Result<Vec<PathBuf>, FigureError> {
+/// campaign drew link-parameter errors. A run converged when it completed with a final
+/// |q̃1| below `converged` (rad). Of a lockstep campaign (`engines = both`) the MuJoCo
+/// rows count.
+pub fn figures(
+    rows: &[Vec<Cell>],
+    out: &Path,
+    name: &str,
+    converged: f64,
+) -> Result<Vec<PathBuf>, FigureError> {
     let [
         model,
         set,
@@ -78,7 +86,7 @@ pub fn figures(rows: &[Vec<Cell>], out: &Path, name: &str) -> Result<Vec<PathBuf
                 controller: text(&r[controller]),
                 size: value(&r[size])?,
                 converged: text(&r[status]) == "completed"
-                    && value(&r[final_error]).is_some_and(|e| e < CONVERGED_FINAL_ERROR),
+                    && value(&r[final_error]).is_some_and(|e| e < converged),
                 rms: match text(&r[status]) {
                     "completed" => value(&r[rms]).unwrap_or(f64::INFINITY),
                     _ => f64::INFINITY,
@@ -146,7 +154,7 @@ pub fn figures(rows: &[Vec<Cell>], out: &Path, name: &str) -> Result<Vec<PathBuf
         .iter()
         .map(|(title, laws)| Panel {
             title: format!("{title}: completed runs (a diverged one never counts)"),
-            x_label: "rms |q̃1|, rad".into(),
+            x_label: "rms |q1 − q1d|, rad".into(),
             y_label: "fraction of runs at or below".into(),
             log_x: true,
             log_y: false,
@@ -181,7 +189,7 @@ pub fn figures(rows: &[Vec<Cell>], out: &Path, name: &str) -> Result<Vec<PathBuf
     figures::grid(
         &converge_path,
         &format!(
-            "{name}: runs ending with |q̃1| < {CONVERGED_FINAL_ERROR} rad, against the perturbation"
+            "{name}: fraction of runs ending with |q1 − q1d| < {converged} rad, against the perturbation"
         ),
         &convergence,
         columns,
