@@ -79,6 +79,10 @@ fn a_campaign_file_with_bad_values_is_refused_with_the_key_named() {
             "c.toml: matrix: runs 0 and 2 are the same run (arm2 passivity at A): two [[matrix]] tables overlap",
         ),
         (
+            "[matrix]\ncontroller = [\"passivity\"]\n[output]\nconverged_final_error = 0.0\n",
+            "c.toml: output.converged_final_error: must be positive, got 0",
+        ),
+        (
             "[matrix]\ncontroller = [\"passivity\"]\neffects = [\"coupling\"]\n",
             "c.toml: run 0 (arm2 passivity at A with coupling): effect 'coupling' changes the MuJoCo model: use --engine mujoco or both",
         ),

@@ -71,7 +71,7 @@ pub struct Request {
     /// mass and inertia times 1 + this (the plant keeps the true ones). 0 = exact.
     pub parameter_error: f64,
     /// Relative errors of each link's mass and inertia in the controllers' model, on top
-    /// of `parameter_error` (link i is scaled by (1 + parameter_error)(1 + link_errors[i]));
+    /// of `parameter_error` (link i is scaled by (1 + parameter_error)(1 + link_errors\[i\]));
     /// missing entries are 0. A campaign's Monte Carlo draws set them.
     pub link_errors: Vec<f64>,
     /// Where to write the time series of each run as CSV (one controller only).

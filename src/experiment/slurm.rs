@@ -1,7 +1,7 @@
 //! Campaigns beyond one machine: a Slurm job array, one array task per shard, and a
 //! merge job that runs when every task has succeeded.
 //!
-//! [`write`] puts into the Slurm folder a copy of the running `flexjoint` binary (so that
+//! [`write()`] puts into the Slurm folder a copy of the running `flexjoint` binary (so that
 //! every task runs the program that wrote the script, even if the build changes before
 //! the tasks start), `campaign.sbatch` (the array) and `merge.sbatch`. The campaign file
 //! and the model files are named by absolute path; a model that changes before a task
@@ -49,7 +49,7 @@ pub enum SlurmError {
     },
 }
 
-/// The files [`write`] wrote.
+/// The files [`write()`] wrote.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scripts {
     /// The job array.
