@@ -12,39 +12,15 @@ use std::io::{Read, Write};
 use criterion::Criterion;
 
 mod common;
+#[path = "common/mujoco.rs"]
+mod mujoco_baseline;
+
+use mujoco_baseline::{bare, engine};
 
 use flexjoint::control::external::{External, MAGIC, VERSION, request_len};
 use flexjoint::control::{ControllerKind, Law};
-use flexjoint::engine::Engine;
-use flexjoint::engine::mujoco::{MujocoEngine, Setup};
 use flexjoint::experiment::Scenario;
 use flexjoint::experiment::runner::run_sampled;
-use flexjoint::robot::Plane;
-use flexjoint::robot::mjcf::{self, Variant};
-
-fn engine(scenario: &Scenario<2>) -> MujocoEngine<2> {
-    let description = common::description();
-    let path = mjcf::path(&description, Variant::Spong);
-    let joints = description.joint_names();
-    let setup = Setup {
-        path: &path,
-        joints: &joints,
-        plane: Plane::Horizontal,
-        stiffness: &[400.0, 450.0],
-        dt: scenario.timing.dt(),
-        effects: &[],
-    };
-    MujocoEngine::new(&setup, &scenario.start).unwrap()
-}
-
-fn bare(scenario: &Scenario<2>) {
-    let mut mujoco = engine(scenario);
-    let u = nalgebra::Vector2::new(0.01, -0.02);
-    for _ in 0..scenario.steps() {
-        mujoco.step(black_box(&u)).unwrap();
-    }
-    black_box(mujoco.state());
-}
 
 fn closed_loop(scenario: &Scenario<2>) {
     let outcome = run_sampled(scenario, &mut engine(scenario), &mut ()).unwrap();

@@ -8,39 +8,14 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 
 mod common;
+#[path = "common/mujoco.rs"]
+mod mujoco_baseline;
+
+use mujoco_baseline::{bare, engine};
 
 use flexjoint::control::ControllerKind;
-use flexjoint::engine::Engine;
-use flexjoint::engine::mujoco::{MujocoEngine, Setup};
 use flexjoint::experiment::Scenario;
 use flexjoint::experiment::runner::{run_lockstep, run_sampled};
-use flexjoint::robot::Plane;
-use flexjoint::robot::mjcf::{self, Variant};
-
-fn engine(scenario: &Scenario<2>) -> MujocoEngine<2> {
-    let description = common::description();
-    let path = mjcf::path(&description, Variant::Spong);
-    let joints = description.joint_names();
-    let setup = Setup {
-        path: &path,
-        joints: &joints,
-        plane: Plane::Horizontal,
-        stiffness: &[400.0, 450.0],
-        dt: scenario.timing.dt(),
-        effects: &[],
-    };
-    MujocoEngine::new(&setup, &scenario.start).unwrap()
-}
-
-/// A 10 s run (10 000 steps) each way.
-fn bare(scenario: &Scenario<2>) {
-    let mut mujoco = engine(scenario);
-    let u = nalgebra::Vector2::new(0.01, -0.02);
-    for _ in 0..scenario.steps() {
-        mujoco.step(black_box(&u)).unwrap();
-    }
-    black_box(mujoco.state());
-}
 
 fn closed_loop(scenario: &Scenario<2>) {
     black_box(run_sampled(scenario, &mut engine(scenario), &mut ()).unwrap());
