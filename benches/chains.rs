@@ -17,7 +17,7 @@ mod chain;
 
 use flexjoint::control::{ControllerKind, Gains};
 use flexjoint::engine::mujoco::{MujocoEngine, Setup};
-use flexjoint::engine::{Engine, Rk4Engine};
+use flexjoint::engine::{Engine, EngineKind, Rk4Engine};
 use flexjoint::experiment::Scenario;
 use flexjoint::reference::Reference;
 use flexjoint::robot::mjcf::{self, Variant};
@@ -100,7 +100,7 @@ impl<const N: usize> Subject<N> {
         let d = each(&mut |_| {
             black_box(decoupling.control(&jet, black_box(&x), &[], &mut []));
         });
-        let mut engine = Rk4Engine::new("analytic", self.robot.clone(), x, 1e-3);
+        let mut engine = Rk4Engine::new(EngineKind::Analytic, self.robot.clone(), x, 1e-3);
         let step = each(&mut |k| {
             let out = passivity.control(
                 &self.reference.jet(k as f64 * 1e-3),
@@ -239,7 +239,7 @@ fn panda(c: &mut Criterion) {
         b.iter(|| mujoco.step(black_box(&SVector::repeat(0.01))).unwrap())
     });
     // The closed loop runs on along the reference, period after period.
-    let mut analytic = Rk4Engine::new("analytic", robot.clone(), x, 1e-3);
+    let mut analytic = Rk4Engine::new(EngineKind::Analytic, robot.clone(), x, 1e-3);
     let mut t = 0.0;
     group.bench_function("analytic_period_28", |b| {
         b.iter(|| {

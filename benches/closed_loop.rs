@@ -10,7 +10,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 mod common;
 
 use flexjoint::control::ControllerKind;
-use flexjoint::engine::{Engine, Rk4Engine};
+use flexjoint::engine::{Engine, EngineKind, Rk4Engine};
 use flexjoint::experiment::run;
 use flexjoint::robot::Plant;
 
@@ -48,7 +48,7 @@ fn step(c: &mut Criterion) {
     for kind in ControllerKind::ALL {
         let s = scenario(kind);
         let law = kind.build(&s.model, &s.gains);
-        let mut engine = Rk4Engine::new("analytic", s.plant.clone(), s.start, 1e-3);
+        let mut engine = Rk4Engine::new(EngineKind::Analytic, s.plant.clone(), s.start, 1e-3);
         let mut z = vec![0.0; law.state_len()];
         law.initial_state(&mut z);
         let z0 = z.clone();
@@ -63,7 +63,7 @@ fn step(c: &mut Criterion) {
                 if t > 10.0 {
                     t = 0.0;
                     z.copy_from_slice(&z0);
-                    engine = Rk4Engine::new("analytic", s.plant.clone(), s.start, 1e-3);
+                    engine = Rk4Engine::new(EngineKind::Analytic, s.plant.clone(), s.start, 1e-3);
                 }
             })
         });

@@ -22,8 +22,9 @@ use crate::effects::Effect;
 use crate::engine::continuous::{Integrator, Method};
 use crate::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
 use crate::experiment::matrix::Campaign;
-use crate::experiment::{Mode, Progress, Stop, Timing, slurm, store};
-use crate::report::{self, number};
+use crate::experiment::{Mode, Progress, Row, Stop, Timing, slurm, store};
+use crate::format::number;
+use crate::report;
 use crate::robot::meshes::PackagePath;
 use crate::robot::mjcf::{self, Variant};
 use crate::robot::{Description, Plane};
@@ -991,13 +992,13 @@ fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     // diverged or whose controller failed is a failed command, and so is a campaign whose
     // every run did; in other campaigns these are results among others.
     let single = request.controllers.len() == 1 && request.stiffness_sets.len() == 1;
-    let ended: Vec<&report::Row> = rows.iter().filter(|r| r.diverged() || r.failed()).collect();
+    let ended: Vec<&Row> = rows.iter().filter(|r| r.diverged() || r.failed()).collect();
     if single && !ended.is_empty() {
         for r in ended {
             say(&format!(
                 "flexjoint: the {} run of {} {}; its outputs are written",
                 r.engine,
-                r.controller,
+                r.controller.name(),
                 r.describe_status()
             ));
         }

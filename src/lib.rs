@@ -73,14 +73,14 @@
 //! # use flexjoint::control::{ControllerKind, Gains};
 //! # use flexjoint::reference::Reference;
 //! # use flexjoint::robot::{Description, Plane};
-//! use flexjoint::engine::{Engine, Rk4Engine};
+//! use flexjoint::engine::{Engine, EngineKind, Rk4Engine};
 //! # let description = Description::builtin()?;
 //! # let plant = description.robot::<2>(Plane::Horizontal, &[400.0, 450.0])?;
 //! # let gains = Gains::new(&plant, &description.gains)?;
 //! # let reference = Reference::paper();
 //! # let x = flexjoint::experiment::Scenario::paper_start(&plant, &reference);
 //! # let law = ControllerKind::Passivity.build(&plant, &gains);
-//! let mut engine = Rk4Engine::new("analytic", plant.clone(), x, 1e-3);
+//! let mut engine = Rk4Engine::new(EngineKind::Analytic, plant.clone(), x, 1e-3);
 //! for k in 0..100 {
 //!     let t = k as f64 * 1e-3;
 //!     let u = law.control(&reference.jet(t), &engine.state(), &[], &mut []).u;
@@ -137,6 +137,7 @@ pub mod control;
 pub mod effects;
 pub mod engine;
 pub mod experiment;
+pub mod format;
 pub mod log;
 pub mod output;
 pub mod reference;

@@ -10,7 +10,7 @@ use flexjoint::control::{
     Controller, ControllerKind, Gains, Law, Registry, RegistryError, UserLaw,
 };
 use flexjoint::experiment::campaign::{self, Engines, Request};
-use flexjoint::report::Row;
+use flexjoint::experiment::{Row, Status};
 use flexjoint::robot::FlexibleJointRobot;
 
 use crate::util::{description, flexjoint, study_setup};
@@ -205,8 +205,9 @@ fn a_dead_hung_or_malformed_controller_fails_its_run_and_the_campaign_goes_on() 
     controllers.push(ControllerKind::Passivity.into());
     let rows = campaign::execute(&request(controllers, Engines::Analytic, 0.2)).unwrap();
     for ((name, _, cause), row) in cases.iter().zip(&rows) {
-        assert_eq!(row.status, "failed", "{name}: {}", row.describe_status());
-        let got = row.failed_cause.as_deref().unwrap();
+        let Status::Failed { cause: got, .. } = &row.status else {
+            panic!("{name}: {}", row.describe_status());
+        };
         assert!(got.starts_with(cause), "{name}: {got}");
     }
     assert!(
@@ -275,7 +276,7 @@ fn a_registered_law_runs_on_any_joint_count_like_the_built_in_it_wraps() {
         let rows = campaign::execute(&r).unwrap();
         for pair in rows.chunks(2) {
             assert_eq!(
-                (pair[0].controller.as_str(), pair[0].equation),
+                (pair[0].controller.name(), pair[0].equation),
                 ("mine", "user")
             );
             assert_eq!(max_difference(&pair[0], &pair[1]), 0.0, "{model}");

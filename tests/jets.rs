@@ -6,7 +6,7 @@ use nalgebra::SVector;
 use flexjoint::control::rigid::RigidPart;
 use flexjoint::control::{Controller, ControllerKind, Output, Signals};
 use flexjoint::engine::continuous::{Ending, Integrator, integrate};
-use flexjoint::engine::{Engine, Rk4Engine};
+use flexjoint::engine::{Engine, EngineKind, Rk4Engine};
 use flexjoint::reference::{Jet, Reference};
 use flexjoint::robot::{FlexibleJointRobot, Plane, Plant, State};
 
@@ -192,7 +192,7 @@ fn the_rk4_engine_is_fourth_order() {
     let start = robot.rest_state(&SVector::from([0.4, 0.3]));
     let u = SVector::from([0.1, -0.05]);
     let run = |dt: f64| {
-        let mut engine = Rk4Engine::new("test", robot.clone(), start, dt);
+        let mut engine = Rk4Engine::new(EngineKind::Analytic, robot.clone(), start, dt);
         for _ in 0..(1.0 / dt).round() as usize {
             engine.step(&u).unwrap();
         }

@@ -7,8 +7,8 @@
 use std::sync::LazyLock;
 
 use flexjoint::control::ControllerKind;
+use flexjoint::experiment::Row;
 use flexjoint::experiment::{Mode, Timing};
-use flexjoint::report::Row;
 use flexjoint::study;
 use flexjoint::study::continuity::{self, Start};
 use flexjoint::study::paper::{self, Golden};
@@ -32,7 +32,7 @@ static SWEEP: LazyLock<continuity::Continuity> = LazyLock::new(|| {
 fn row(controller: ControllerKind, set: &str) -> &'static Row {
     CAMPAIGN
         .iter()
-        .find(|r| r.controller == controller.name() && r.stiffness_set == set)
+        .find(|r| r.controller == controller && r.stiffness_set == set)
         .unwrap_or_else(|| panic!("no run of {} at {set}", controller.name()))
 }
 
@@ -82,15 +82,17 @@ fn the_paper_campaign_matches_its_golden_metrics() {
 fn every_law_converges_at_both_paper_stiffness_sets() {
     assert_eq!(CAMPAIGN.len(), 2 * paper::controllers().len());
     for r in CAMPAIGN.iter() {
-        assert_eq!(
-            r.status, "completed",
-            "{} at {}",
-            r.controller, r.stiffness_set
+        assert!(
+            r.completed(),
+            "{} at {}: {}",
+            r.controller.name(),
+            r.stiffness_set,
+            r.describe_status()
         );
         assert!(
             r.final_error < 1e-4,
             "{} at {}: final |q̃1| = {:e}",
-            r.controller,
+            r.controller.name(),
             r.stiffness_set,
             r.final_error
         );
@@ -200,7 +202,13 @@ fn results_are_identical_whatever_the_thread_count() {
     assert_eq!(rows1.len(), rows2.len());
     for (a, b) in rows1.iter().zip(&rows2) {
         assert_eq!(Golden::of(a), Golden::of(b));
-        assert_eq!(a.trace, b.trace, "{} at {}", a.controller, a.stiffness_set);
+        assert_eq!(
+            a.trace,
+            b.trace,
+            "{} at {}",
+            a.controller.name(),
+            a.stiffness_set
+        );
     }
     let key = |s: &continuity::Continuity| -> Vec<(f64, Golden, Option<f64>)> {
         s.points

@@ -524,7 +524,7 @@ fn a_recording_holds_every_sample_of_the_run_as_it_was_produced() {
         &mut Tee(vec![&mut keep as &mut dyn Recorder<2>, &mut recording]),
     )
     .unwrap();
-    let row = flexjoint::report::Row::new(
+    let row = flexjoint::experiment::Row::new(
         ControllerKind::PassivityLb,
         &d.stiffness_sets[1],
         Plane::Horizontal,
@@ -1014,7 +1014,7 @@ fn runs_started_together_write_no_empty_chunk() {
         .map(|(kind, recording)| run(&sampled(&robot, &gains, kind, 0.2), recording).unwrap())
         .collect();
     for ((kind, recording), outcome) in laws.into_iter().zip(logs).zip(outcomes) {
-        let row = flexjoint::report::Row::new(
+        let row = flexjoint::experiment::Row::new(
             kind,
             &d.stiffness_sets[1],
             Plane::Horizontal,

@@ -2,7 +2,7 @@
 //! sensitivity and the robustness matrix, on small versions of their default runs.
 
 use flexjoint::control::ControllerKind;
-use flexjoint::report::Row;
+use flexjoint::experiment::Row;
 use flexjoint::study::noise;
 use flexjoint::study::sampling::{self, Threshold};
 

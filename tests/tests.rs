@@ -20,5 +20,6 @@ mod recording;
 mod reference;
 #[cfg(feature = "mujoco")]
 mod robots;
+mod rows;
 mod studies;
 mod theorems;

@@ -32,10 +32,45 @@ pub enum EngineError {
     },
 }
 
+/// Which simulator an engine is: what a result row names (JSON `"analytic"`,
+/// `"rigid"`, `"mujoco"`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EngineKind {
+    /// The analytic Spong model, by RK4 (sampled) or the adaptive integrator (continuous).
+    Analytic,
+    /// The rigid model of the same arm: the plant of the rigid baseline.
+    Rigid,
+    /// MuJoCo on the generated MJCF.
+    Mujoco,
+}
+
+impl EngineKind {
+    /// Lower-case name, as in reports, recordings and the sample stream.
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Analytic => "analytic",
+            EngineKind::Rigid => "rigid",
+            EngineKind::Mujoco => "mujoco",
+        }
+    }
+}
+
+impl std::fmt::Display for EngineKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// A plant simulator advanced with a held torque.
 pub trait Engine<const N: usize> {
-    /// Short name for reports ("analytic", "rigid", "mujoco").
-    fn name(&self) -> &'static str;
+    /// Which simulator it is.
+    fn kind(&self) -> EngineKind;
+
+    /// Short name for reports and the sample stream ("analytic", "rigid", "mujoco").
+    fn name(&self) -> &'static str {
+        self.kind().name()
+    }
 
     /// Simulation time, s.
     fn time(&self) -> f64;
@@ -53,7 +88,7 @@ pub trait Engine<const N: usize> {
 /// Classic fourth-order Runge–Kutta on any [`Plant`], torque held over the step.
 #[derive(Clone, Debug)]
 pub struct Rk4Engine<const N: usize, P: Plant<N>> {
-    name: &'static str,
+    kind: EngineKind,
     plant: P,
     state: State<N>,
     time: f64,
@@ -61,10 +96,11 @@ pub struct Rk4Engine<const N: usize, P: Plant<N>> {
 }
 
 impl<const N: usize, P: Plant<N>> Rk4Engine<N, P> {
-    /// An engine named `name` starting from `state` at t = 0 with step `dt` (s).
-    pub fn new(name: &'static str, plant: P, state: State<N>, dt: f64) -> Rk4Engine<N, P> {
+    /// An engine of `kind` (the analytic or the rigid model) starting from `state` at
+    /// t = 0 with step `dt` (s).
+    pub fn new(kind: EngineKind, plant: P, state: State<N>, dt: f64) -> Rk4Engine<N, P> {
         Rk4Engine {
-            name,
+            kind,
             plant,
             state,
             time: 0.0,
@@ -97,8 +133,8 @@ pub fn rk4_step<const N: usize>(
 }
 
 impl<const N: usize, P: Plant<N>> Engine<N> for Rk4Engine<N, P> {
-    fn name(&self) -> &'static str {
-        self.name
+    fn kind(&self) -> EngineKind {
+        self.kind
     }
 
     fn time(&self) -> f64 {

@@ -8,7 +8,7 @@ use std::sync::Once;
 use mujoco_rs::prelude::{MjData, MjModel, MjModelError, MjtIntegrator, MjtWarning};
 use nalgebra::{DMatrix, DVector, Matrix3, SVector, UnitQuaternion, Vector3};
 
-use super::{Engine, EngineError};
+use super::{Engine, EngineError, EngineKind};
 use crate::effects::Effect;
 use crate::robot::mjcf::Names;
 use crate::robot::{Plane, State};
@@ -412,8 +412,8 @@ fn add_payload(model: &mut MjModel, body: usize, mass: f64) {
 }
 
 impl<const N: usize> Engine<N> for MujocoEngine<N> {
-    fn name(&self) -> &'static str {
-        "mujoco"
+    fn kind(&self) -> EngineKind {
+        EngineKind::Mujoco
     }
 
     fn time(&self) -> f64 {

@@ -10,16 +10,17 @@ use rayon::prelude::*;
 
 use super::record::{Tee, Trace};
 use super::{
-    ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Scenario, Stop, Timing,
+    ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Row, Scenario, Stop, Timing,
     dispatch, run,
 };
 use crate::control::{Gains, Law};
 use crate::effects::Effect;
+use crate::engine::EngineKind;
+use crate::format::number;
 use crate::log::csv::CsvRecorder;
 use crate::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
 use crate::log::scene::Scene;
 use crate::reference::Reference;
-use crate::report::{Row, number};
 use crate::robot::description::{ModelError, StiffnessSet};
 use crate::robot::mjcf::{self, MjcfError, Variant};
 use crate::robot::{Description, Plane};
@@ -347,12 +348,12 @@ impl Request {
     }
 
     /// The engines whose rows a run of `controller` reports (and whose streams CSV writes).
-    fn streams(&self, controller: &Law) -> Vec<&'static str> {
+    fn streams(&self, controller: &Law) -> Vec<EngineKind> {
         match self.engines {
-            Engines::Analytic if controller.is_rigid() => vec!["rigid"],
-            Engines::Analytic => vec!["analytic"],
-            Engines::Mujoco => vec!["mujoco"],
-            Engines::Both => vec!["analytic", "mujoco"],
+            Engines::Analytic if controller.is_rigid() => vec![EngineKind::Rigid],
+            Engines::Analytic => vec![EngineKind::Analytic],
+            Engines::Mujoco => vec![EngineKind::Mujoco],
+            Engines::Both => vec![EngineKind::Analytic, EngineKind::Mujoco],
         }
     }
 
@@ -561,7 +562,7 @@ impl ForDof for Execute<'_> {
                                 streams.len() > 1,
                                 engine,
                             ),
-                            engine,
+                            engine.name(),
                         )
                     })
                     .collect::<Result<Vec<_>, _>>()?,
@@ -572,7 +573,7 @@ impl ForDof for Execute<'_> {
                 None => None,
             };
             let mut traces: Vec<Trace> = match request.traces {
-                true => streams.iter().map(|&engine| Trace::new(engine)).collect(),
+                true => streams.iter().map(|e| Trace::new(e.name())).collect(),
                 false => Vec::new(),
             };
             let mut recorders: Vec<&mut dyn Recorder<N>> =
@@ -589,7 +590,7 @@ impl ForDof for Execute<'_> {
             let rows: Vec<Row> = rows?
                 .into_iter()
                 .map(|row| {
-                    let trace = traces.iter().position(|t| t.engine == row.engine);
+                    let trace = traces.iter().position(|t| t.engine == row.engine.name());
                     Row {
                         trace: trace.map(|i| traces.swap_remove(i)),
                         ..row
@@ -630,14 +631,14 @@ fn csv_path(
     several_sets: bool,
     set: &StiffnessSet,
     several_streams: bool,
-    engine: &str,
+    engine: EngineKind,
 ) -> PathBuf {
     let mut labels = Vec::new();
     if several_sets {
         labels.push(set.name.replace(',', "_"));
     }
     if several_streams {
-        labels.push(engine.to_string());
+        labels.push(engine.name().to_string());
     }
     if labels.is_empty() {
         return path.to_path_buf();

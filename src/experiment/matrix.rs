@@ -25,7 +25,7 @@ use super::campaign::{self, CampaignError, Engines, ReferenceKind, Request};
 use super::{Mode, Progress, Stop, Timing};
 use crate::control::{Law, Registry};
 use crate::effects::Effect;
-use crate::report::number;
+use crate::format::number;
 use crate::robot::description::{MAX_DOF, ModelError, StiffnessSet};
 use crate::robot::{Description, Plane};
 
@@ -243,7 +243,7 @@ pub struct Campaign {
     /// Write one MCAP recording per run.
     pub mcap: bool,
     /// Largest final |q̃1| of a run the figures count as converged, rad (`[output]
-    /// converged_final_error`, default [`crate::report::campaign::CONVERGED_FINAL_ERROR`]).
+    /// converged_final_error`, default [`CONVERGED_FINAL_ERROR`]).
     pub converged_final_error: f64,
 }
 
@@ -263,7 +263,7 @@ pub struct RunSpec {
     /// sha256 of the robot's TOML and URDF texts.
     pub model_hash: String,
     /// The law (its id hashes its name: for `external:CMD`, the command line).
-    #[serde(serialize_with = "law_name")]
+    #[serde(serialize_with = "super::row::law_name")]
     pub controller: Law,
     /// The stiffness set.
     pub stiffness_set: String,
@@ -290,6 +290,12 @@ pub struct RunSpec {
     /// The Monte Carlo draw, if any.
     pub draw: Option<Drawn>,
 }
+
+/// The default largest final |q̃1| of a converged run, rad: the sampling study's default
+/// tolerance (every law ends below 1e-4 on the nominal model). With errors in the
+/// controllers' model no law ends there (their tracking error is then bounded, not
+/// zero), so a campaign states its own (`[output] converged_final_error`).
+pub const CONVERGED_FINAL_ERROR: f64 = 1e-3;
 
 /// The version that enters every run id: results of another version are other results.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -493,7 +499,7 @@ impl Campaign {
             draws,
             mcap: file.output.mcap,
             converged_final_error: match file.output.converged_final_error {
-                None => crate::report::campaign::CONVERGED_FINAL_ERROR,
+                None => CONVERGED_FINAL_ERROR,
                 Some(e) if e > 0.0 && e.is_finite() => e,
                 Some(e) => {
                     return Err(value_error(
@@ -912,10 +918,6 @@ fn distribution(path: &Path, key: &str, d: DistributionSpec) -> Result<Distribut
         }
     };
     Ok(dist)
-}
-
-fn law_name<S: serde::Serializer>(law: &Law, s: S) -> Result<S::Ok, S::Error> {
-    s.serialize_str(law.name())
 }
 
 /// SplitMix64 of a seed and a stream number: independent seeds for independent streams.

@@ -6,6 +6,7 @@ pub mod campaign;
 pub mod matrix;
 pub mod metrics;
 pub mod record;
+pub mod row;
 pub mod runner;
 pub mod slurm;
 pub mod store;
@@ -19,11 +20,12 @@ use serde::Serialize;
 use crate::control::{Controller, Gains, Law};
 use crate::effects::Effect;
 use crate::engine::continuous::Integrator;
-use crate::engine::{Engine, Rk4Engine};
+use crate::engine::{Engine, EngineKind, Rk4Engine};
 use crate::reference::Reference;
 use crate::robot::{FlexibleJointRobot, State};
 pub use metrics::{Metrics, MetricsRecorder};
 pub use record::{Difference, RecordError, Recorder, Sample, Trace};
+pub use row::{Budget, Row, Status, StatusFields};
 pub use runner::{Differences, fastest_rate, run_continuous, run_lockstep, run_sampled};
 
 /// How the controller meets the plant.
@@ -264,7 +266,7 @@ impl<const N: usize> Scenario<N> {
         if self.controller.is_rigid() {
             let start = rigid_start(&self.start);
             Box::new(Rk4Engine::new(
-                "rigid",
+                EngineKind::Rigid,
                 self.plant.rigid(),
                 start,
                 self.timing.dt(),
@@ -276,7 +278,12 @@ impl<const N: usize> Scenario<N> {
 
     /// The Spong model in sampled mode, whatever the law (the analytic twin of MuJoCo).
     pub fn spong_engine(&self) -> Rk4Engine<N, FlexibleJointRobot<N>> {
-        Rk4Engine::new("analytic", self.plant.clone(), self.start, self.timing.dt())
+        Rk4Engine::new(
+            EngineKind::Analytic,
+            self.plant.clone(),
+            self.start,
+            self.timing.dt(),
+        )
     }
 }
 
@@ -294,7 +301,7 @@ fn rigid_start<const N: usize>(x: &State<N>) -> State<N> {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Outcome {
     /// The engine.
-    pub engine: &'static str,
+    pub engine: EngineKind,
     /// Measures over the samples recorded.
     pub metrics: Metrics,
     /// `None` if the run reached its end.
@@ -310,7 +317,7 @@ pub struct Outcome {
 
 impl Outcome {
     /// The outcome of a run that a stop request prevented from starting: no sample.
-    pub fn not_started(engine: &'static str) -> Outcome {
+    pub fn not_started(engine: EngineKind) -> Outcome {
         Outcome {
             engine,
             metrics: Metrics::default(),
@@ -320,6 +327,33 @@ impl Outcome {
             failed: None,
         }
     }
+
+    /// How the run ended. The endings exclude one another (a stream stops at the first);
+    /// were two recorded, divergence would count first, then the controller's failure,
+    /// the stop request and the budget.
+    pub fn status(&self) -> Status {
+        match (
+            &self.divergence,
+            &self.failed,
+            self.interrupted,
+            &self.unfinished,
+        ) {
+            (Some(d), _, _, _) => Status::Diverged {
+                at: d.time,
+                signal: d.signal.clone(),
+            },
+            (None, Some(f), _, _) => Status::Failed {
+                at: f.time,
+                cause: f.cause.clone(),
+            },
+            (None, None, Some(at), _) => Status::Interrupted { at },
+            (None, None, None, Some(u)) => Status::Unfinished {
+                at: u.time,
+                cause: u.cause,
+            },
+            (None, None, None, None) => Status::Completed,
+        }
+    }
 }
 
 /// A run that a budget ended early: where, and which budget.
@@ -327,8 +361,8 @@ impl Outcome {
 pub struct Unfinished {
     /// Simulation time reached, s.
     pub time: f64,
-    /// The budget that ran out, e.g. "step budget: 2000 integrator steps used up".
-    pub cause: String,
+    /// The budget that ran out.
+    pub cause: Budget,
 }
 
 /// A run that its controller ended: when, and why ([`crate::control::Controller::fault`]).

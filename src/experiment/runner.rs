@@ -4,11 +4,11 @@ use nalgebra::SVector;
 
 use super::metrics::MetricsRecorder;
 use super::record::{Difference, RecordError, Recorder, Sample};
-use super::{Divergence, Failure, Outcome, Scenario, Stop, Unfinished};
+use super::{Budget, Divergence, Failure, Outcome, Scenario, Stop, Unfinished};
 use crate::control::{Controller, Output};
 use crate::effects::Loop;
-use crate::engine::Engine;
 use crate::engine::continuous::{self, Ending};
+use crate::engine::{Engine, EngineKind};
 use crate::reference::Jet;
 use crate::robot::{Plant, State};
 
@@ -144,7 +144,7 @@ impl<'a, const N: usize> Stream<'a, N> {
 
     fn outcome(&self) -> Outcome {
         Outcome {
-            engine: self.engine.name(),
+            engine: self.engine.kind(),
             metrics: self.metrics.metrics(),
             divergence: self.divergence.clone(),
             interrupted: self.interrupted,
@@ -261,18 +261,23 @@ pub fn run_lockstep<const N: usize>(
 /// the start in that plant's coordinates, and the engine's name.
 fn with_closed_loop<const N: usize, R>(
     scenario: &Scenario<N>,
-    f: impl FnOnce(&dyn Plant<N>, &dyn Controller<N>, State<N>, &'static str) -> R,
+    f: impl FnOnce(&dyn Plant<N>, &dyn Controller<N>, State<N>, EngineKind) -> R,
 ) -> R {
     let controller = scenario.build_controller();
     if scenario.controller.is_rigid() {
         let start = super::rigid_start(&scenario.start);
-        f(&scenario.plant.rigid(), controller.as_ref(), start, "rigid")
+        f(
+            &scenario.plant.rigid(),
+            controller.as_ref(),
+            start,
+            EngineKind::Rigid,
+        )
     } else {
         f(
             &scenario.plant,
             controller.as_ref(),
             scenario.start,
-            "analytic",
+            EngineKind::Analytic,
         )
     }
 }
@@ -302,7 +307,7 @@ fn integrate_loop<const N: usize>(
     plant: &dyn Plant<N>,
     controller: &dyn Controller<N>,
     start: State<N>,
-    engine: &'static str,
+    engine: EngineKind,
     recorder: &mut dyn Recorder<N>,
 ) -> Result<Outcome, RecordError> {
     let mut z0 = vec![0.0; controller.state_len()];
@@ -332,7 +337,7 @@ fn integrate_loop<const N: usize>(
         let reference = scenario.reference.jet(t);
         let output = controller.control(&reference, &x, z, &mut z_dot);
         let sample = Sample {
-            engine,
+            engine: engine.name(),
             t,
             state: &x,
             measured: &x,
@@ -389,10 +394,9 @@ fn integrate_loop<const N: usize>(
         Ending::Budget { time } => {
             unfinished = Some(Unfinished {
                 time,
-                cause: format!(
-                    "step budget: {} integrator steps used up",
-                    scenario.timing.integrator.max_steps
-                ),
+                cause: Budget::Steps {
+                    steps: scenario.timing.integrator.max_steps,
+                },
             })
         }
         Ending::Completed | Ending::Stopped => {}

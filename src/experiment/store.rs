@@ -24,9 +24,8 @@ use serde::{Deserialize, Serialize};
 
 use super::campaign::{self, CampaignError};
 use super::matrix::{Campaign, RunSpec, VERSION};
-use super::{Progress, Stop};
+use super::{Progress, Row, Stop};
 use crate::log::table::{Cell, Kind, Table, TableError};
-use crate::report::Row;
 
 /// Why a campaign's results could not be read or written.
 #[derive(Debug, thiserror::Error)]
@@ -306,7 +305,7 @@ pub fn execute(campaign: &Campaign, execution: &Execution) -> Result<Summary, St
                 cause: Box::new(cause),
             })?;
             // A run a signal cut short is not a result: it runs again on the next start.
-            if rows.iter().any(|r| r.status == "interrupted") {
+            if rows.iter().any(Row::interrupted) {
                 return Ok(());
             }
             let record = Recorded {
@@ -474,6 +473,7 @@ pub fn column(name: &str) -> usize {
 /// One row of the table: `run`'s scenario and one engine's `row`.
 fn cells(campaign: &Campaign, run: &RunSpec, row: &Row) -> Vec<Cell> {
     let m = &row.metrics;
+    let status = row.status.fields();
     let draw = run.draw.as_ref();
     let link_errors = draw.map(|d| d.link_errors.clone()).unwrap_or_default();
     let text = |s: &str| Cell::Text(s.to_string());
@@ -503,13 +503,13 @@ fn cells(campaign: &Campaign, run: &RunSpec, row: &Row) -> Vec<Cell> {
         text(run.plane),
         text(run.engine),
         Cell::Count(run.seed),
-        text(row.engine),
-        text(row.status),
-        Cell::OptionalNumber(row.diverged_at),
-        Cell::OptionalText(row.diverged_signal.clone()),
-        Cell::OptionalNumber(row.interrupted_at),
-        Cell::OptionalNumber(row.unfinished_at),
-        Cell::OptionalText(row.unfinished_cause.clone()),
+        text(row.engine.name()),
+        text(status.status),
+        Cell::OptionalNumber(status.diverged_at),
+        Cell::OptionalText(status.diverged_signal),
+        Cell::OptionalNumber(status.interrupted_at),
+        Cell::OptionalNumber(status.unfinished_at),
+        Cell::OptionalText(status.unfinished_cause),
         Cell::Count(m.samples as u64),
         Cell::Number(m.end_time),
         Cell::Number(m.rms_error),

@@ -24,7 +24,7 @@ use serde_json::{Map, Value, json};
 
 use super::scene;
 use crate::experiment::RecordError;
-use crate::report::figures::diag;
+use crate::format::diag;
 use crate::robot::Plane;
 
 /// One engine's stream of a run.

@@ -44,7 +44,7 @@ use sha2::{Digest, Sha256};
 use super::layout;
 use super::scene::{Arm, Scene};
 use crate::experiment::{Difference, RecordError, Recorder, Sample};
-use crate::report::Row;
+use crate::experiment::{Row, Status};
 use crate::robot::{Description, Plane};
 
 /// Log time of simulation time 0, ns.
@@ -162,7 +162,7 @@ pub struct EffectsMessage {
 pub struct SummaryMessage {
     /// The engine.
     pub engine: String,
-    /// "completed", "diverged" or "interrupted".
+    /// How the run ended ([`Status::name`]).
     pub status: String,
     /// Time of divergence, s (NaN if none).
     pub diverged_at: f64,
@@ -658,17 +658,19 @@ impl<'a, const N: usize> RunLog<'a, N> {
                 .keys()
                 .map(|&engine| layout::Stream {
                     engine,
-                    diverged: rows.iter().find(|r| r.engine == engine).and_then(|r| {
-                        r.diverged_at
-                            .map(|t| (t, r.diverged_signal.clone().unwrap_or_default()))
-                    }),
+                    diverged: rows.iter().find(|r| r.engine.name() == engine).and_then(
+                        |r| match &r.status {
+                            Status::Diverged { at, signal } => Some((*at, signal.clone())),
+                            _ => None,
+                        },
+                    ),
                 })
                 .collect();
             streams.sort_by_key(|s| s.engine);
             let entry = layout::Run {
                 name: self.run.name.clone(),
                 order: self.run.order,
-                law: format!("{} {}", first.equation, first.controller),
+                law: format!("{} {}", first.equation, first.controller.name()),
                 set: first.stiffness_set.clone(),
                 stiffness: first.stiffness.clone(),
                 plane: self.run.plane,
@@ -684,11 +686,12 @@ impl<'a, const N: usize> RunLog<'a, N> {
         }
         let end = rows.iter().map(|r| r.metrics.end_time).fold(0.0, f64::max);
         for row in rows {
+            let status = row.status.fields();
             let message = SummaryMessage {
-                engine: row.engine.into(),
-                status: row.status.into(),
-                diverged_at: row.diverged_at.unwrap_or(f64::NAN),
-                diverged_signal: row.diverged_signal.clone().unwrap_or_default(),
+                engine: row.engine.name().into(),
+                status: status.status.into(),
+                diverged_at: status.diverged_at.unwrap_or(f64::NAN),
+                diverged_signal: status.diverged_signal.unwrap_or_default(),
                 rms_error: row.rms_error,
                 final_error: row.final_error,
                 peak_torque: row.peak_torque,

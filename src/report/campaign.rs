@@ -6,14 +6,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::figures::{self, FigureError, Panel, Series, SeriesLabelPosition};
+use crate::engine::EngineKind;
+use crate::experiment::Status;
+use crate::experiment::campaign::Engines;
+use crate::experiment::matrix::engines_name;
 use crate::experiment::store::column;
 use crate::log::table::Cell;
-
-/// The default largest final |q̃1| of a converged run, rad: the sampling study's default
-/// tolerance (every law ends below 1e-4 on the nominal model). With errors in the
-/// controllers' model no law ends there (their tracking error is then bounded, not
-/// zero), so a campaign states its own (`[output] converged_final_error`).
-pub const CONVERGED_FINAL_ERROR: f64 = 1e-3;
 
 /// Bins of the perturbation size in the convergence figure.
 const BINS: usize = 6;
@@ -76,7 +74,10 @@ pub fn figures(
     let models: std::collections::BTreeSet<&str> = rows.iter().map(|r| text(&r[model])).collect();
     let points: Vec<Point> = rows
         .iter()
-        .filter(|r| !(text(&r[engines]) == "both" && text(&r[engine]) == "analytic"))
+        .filter(|r| {
+            !(text(&r[engines]) == engines_name(Engines::Both)
+                && text(&r[engine]) == EngineKind::Analytic.name())
+        })
         .filter_map(|r| {
             Some(Point {
                 panel: match models.len() {
@@ -85,11 +86,11 @@ pub fn figures(
                 },
                 controller: text(&r[controller]),
                 size: value(&r[size])?,
-                converged: text(&r[status]) == "completed"
+                converged: text(&r[status]) == Status::Completed.name()
                     && value(&r[final_error]).is_some_and(|e| e < converged),
-                rms: match text(&r[status]) {
-                    "completed" => value(&r[rms]).unwrap_or(f64::INFINITY),
-                    _ => f64::INFINITY,
+                rms: match text(&r[status]) == Status::Completed.name() {
+                    true => value(&r[rms]).unwrap_or(f64::INFINITY),
+                    false => f64::INFINITY,
                 },
             })
         })

@@ -14,9 +14,9 @@ use std::path::PathBuf;
 
 use super::{Setup, StudyError, flexible_laws, write};
 use crate::control::ControllerKind;
+use crate::experiment::Row;
 use crate::experiment::campaign;
 use crate::experiment::{Mode, Timing};
-use crate::report::Row;
 use crate::report::figures;
 use crate::report::tables::{Table, sci};
 
@@ -58,7 +58,7 @@ impl Adaptation {
         let column = PARAMETER_ERRORS.iter().position(|&e| e == error)?;
         self.rows[column]
             .iter()
-            .find(|r| r.controller == controller.name())
+            .find(|r| r.controller == controller)
     }
 
     /// rms |q̃1| with the error over rms |q̃1| with the exact model, for a law: NaN if
@@ -86,13 +86,13 @@ impl Adaptation {
         ]);
         for (rows, &error) in self.rows.iter().zip(&PARAMETER_ERRORS) {
             for r in rows {
-                let kind = ControllerKind::from_name(&r.controller);
+                let kind = ControllerKind::from_name(r.controller.name());
                 table.push(vec![
-                    r.controller.clone(),
+                    r.controller.name().into(),
                     r.equation.into(),
                     figures::diag(&r.stiffness),
                     format!("{:+}%", 100.0 * error),
-                    r.status.into(),
+                    r.status.name().into(),
                     sci(r.rms_error),
                     sci(r.metrics.final_error),
                     kind.and_then(|k| self.ratio(k, error))

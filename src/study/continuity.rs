@@ -26,8 +26,8 @@ use crate::control::{Controller, ControllerKind};
 use crate::experiment::{
     self, ForDof, Mode, Recorder, Scenario, Timing, Trace, dispatch, fastest_rate,
 };
+use crate::experiment::{Row, Status};
 use crate::reference::Reference;
-use crate::report::Row;
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
 use crate::robot::description::StiffnessSet;
@@ -323,7 +323,7 @@ impl ForDof for Sweep<'_> {
                 let baseline = rigid.iter().find(|(k, _)| *k == item.k).map(|(_, t)| t);
                 let gap_to_rigid = trace.zip(baseline).map(|(t, b)| max_gap(&t, b));
                 // A run the step budget ended is unfinished: its horizon is where it got to.
-                let budget_used = row.status == "unfinished";
+                let budget_used = matches!(row.status, Status::Unfinished { .. });
                 let horizon = match budget_used {
                     true => row.metrics.end_time,
                     false => item.horizon,
@@ -544,7 +544,7 @@ impl Continuity {
                 .replace('"', ""),
                 sci(p.fastest_rate),
                 sci(p.horizon),
-                p.row.status.into(),
+                p.row.status.name().into(),
                 sci(p.row.peak_torque),
                 sci(p.variation_rate()),
                 sci(p.high_frequency_rate()),

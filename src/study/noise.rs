@@ -15,8 +15,7 @@ use super::{Setup, StudyError, log_slope, write};
 use crate::control::Law;
 use crate::effects::Effect;
 use crate::experiment::campaign;
-use crate::experiment::{Mode, Timing};
-use crate::report::Row;
+use crate::experiment::{Mode, Row, Timing};
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
 
@@ -108,7 +107,7 @@ impl Noise {
         let controller = controller.into();
         self.runs
             .iter()
-            .filter(|(_, r)| r.controller == controller.name() && r.stiffness_set == set)
+            .filter(|(_, r)| r.controller == controller && r.stiffness_set == set)
             .map(|(s, r)| (*s, r))
             .collect()
     }
@@ -155,11 +154,11 @@ impl Noise {
         ]);
         for (sigma, r) in &self.runs {
             runs.push(vec![
-                r.controller.clone(),
+                r.controller.name().into(),
                 r.equation.into(),
                 figures::diag(&r.stiffness),
                 sci(*sigma),
-                r.status.into(),
+                r.status.name().into(),
                 sci(r.torque_variation),
                 sci(r.metrics.high_frequency_energy),
                 sci(r.rms_error),

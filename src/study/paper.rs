@@ -9,9 +9,10 @@ use serde::{Deserialize, Serialize};
 
 use super::{Setup, StudyError, paper_order, write};
 use crate::control::ControllerKind;
+use crate::engine::EngineKind;
+use crate::experiment::Row;
 use crate::experiment::campaign;
 use crate::experiment::{Mode, Timing};
-use crate::report::Row;
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
 
@@ -98,10 +99,10 @@ pub fn metrics_table(rows: &[Row]) -> Table {
     for r in rows {
         let m = &r.metrics;
         table.push(vec![
-            r.controller.clone(),
+            r.controller.name().into(),
             r.equation.into(),
             figures::diag(&r.stiffness),
-            r.status.into(),
+            r.status.name().into(),
             sci(m.rms_error),
             sci(m.final_error),
             sci(m.peak_torque),
@@ -121,14 +122,14 @@ pub fn metrics_table(rows: &[Row]) -> Table {
 /// Rows of the figure: the paper's four panels (a)–(d), then the laws it did not plot.
 fn figure(path: &Path, title: &str, rows: &[&Row]) -> Result<(), StudyError> {
     let mut panels = Vec::new();
-    let flexible = rows.iter().filter(|r| r.engine != "rigid");
+    let flexible = rows.iter().filter(|r| r.engine != EngineKind::Rigid);
     for (i, row) in flexible.enumerate() {
         // A run stopped before its first sample has nothing to draw.
         let Some(trace) = row.trace.as_ref().filter(|t| !t.t.is_empty()) else {
             continue;
         };
         let letter = (b'a' + i as u8) as char;
-        let name = format!("({letter}) {} {}", row.equation, row.controller);
+        let name = format!("({letter}) {} {}", row.equation, row.controller.name());
         let error: Vec<(f64, f64)> = trace
             .t
             .iter()
@@ -183,7 +184,7 @@ pub struct Golden {
     pub controller: String,
     /// The stiffness set.
     pub stiffness_set: String,
-    /// "completed", "diverged" or "interrupted".
+    /// How the run ended ([`crate::experiment::Status::name`]).
     pub status: String,
     /// RMS |q̃1|, rad.
     pub rms_error: f64,
@@ -204,9 +205,9 @@ impl Golden {
     pub fn of(row: &Row) -> Golden {
         let m = &row.metrics;
         Golden {
-            controller: row.controller.clone(),
+            controller: row.controller.name().into(),
             stiffness_set: row.stiffness_set.clone(),
-            status: row.status.into(),
+            status: row.status.name().into(),
             rms_error: m.rms_error,
             final_error: m.final_error,
             peak_torque: m.peak_torque,

@@ -12,8 +12,7 @@ use super::{Setup, StudyError, write};
 use crate::control::Law;
 use crate::effects::Effect;
 use crate::experiment::campaign::{self, Engines};
-use crate::experiment::{Mode, Timing};
-use crate::report::Row;
+use crate::experiment::{Mode, Row, Timing};
 use crate::report::figures;
 use crate::report::tables::{Table, sci};
 
@@ -162,7 +161,7 @@ impl Robustness {
         let column = self.columns.iter().position(|c| c.label == label)?;
         let index = self.rows[0]
             .iter()
-            .position(|r| r.controller == controller.name() && r.stiffness_set == set)?;
+            .position(|r| r.controller == controller && r.stiffness_set == set)?;
         self.ratio(column, index, measure)
     }
 
@@ -170,7 +169,7 @@ impl Robustness {
         format!(
             "{} {}, K = {}",
             row.equation,
-            row.controller,
+            row.controller.name(),
             figures::diag(&row.stiffness)
         )
     }
@@ -197,7 +196,7 @@ impl Robustness {
         for (c, column) in self.columns.iter().enumerate() {
             for (i, r) in self.rows[c].iter().enumerate() {
                 let mut cells = vec![
-                    r.controller.clone(),
+                    r.controller.name().into(),
                     r.equation.into(),
                     figures::diag(&r.stiffness),
                     column.label.clone(),
@@ -208,7 +207,7 @@ impl Robustness {
                 ];
                 for (_, measure) in MEASURES {
                     cells.push(self.ratio(c, i, measure).map_or_else(
-                        || format!("nominal {}", nominal[i].status),
+                        || format!("nominal {}", nominal[i].status.name()),
                         |v| format!("{v:.3}"),
                     ));
                 }

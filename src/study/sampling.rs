@@ -13,10 +13,11 @@ use std::path::PathBuf;
 
 use super::{Setup, StudyError, paper_order, write};
 use crate::control::{self, ControllerKind};
+use crate::experiment::Row;
 use crate::experiment::{self, ForDof, Mode, Timing, dispatch};
+use crate::format::number;
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
-use crate::report::{Row, number};
 use crate::robot::description::StiffnessSet;
 
 /// How the study runs.
@@ -212,7 +213,7 @@ impl Study<'_> {
     }
 
     fn converges(row: &Row, limit: f64) -> bool {
-        row.status == "completed" && row.final_error <= limit
+        row.completed() && row.final_error <= limit
     }
 
     /// Bisection on log(rate) between `min_rate` and `max_rate`, with the law's limit.
@@ -318,7 +319,7 @@ impl Sampling {
         let controller = controller.into();
         self.laws
             .iter()
-            .find(|l| l.controller.name() == controller.name() && l.stiffness.name == set)
+            .find(|l| l.controller == controller && l.stiffness.name == set)
     }
 
     /// Writes `sampling.png`, `sampling.md` and `sampling.csv` into the study's folder.
@@ -357,7 +358,7 @@ impl Sampling {
                     l.controller.equation().into(),
                     figures::diag(&l.stiffness.stiffness),
                     figures::tick(*rate),
-                    row.status.into(),
+                    row.status.name().into(),
                     sci(row.final_error),
                     sci(row.rms_error),
                     sci(row.peak_torque),
@@ -412,7 +413,7 @@ impl Sampling {
                         points: l
                             .scan
                             .iter()
-                            .filter(|(_, r)| r.status == "completed")
+                            .filter(|(_, r)| r.completed())
                             .map(|(rate, r)| (*rate, r.final_error))
                             .collect(),
                         color: i,

@@ -1,0 +1,292 @@
+//! The summary of one run, as every command reports it: which run (typed identities:
+//! engine, mode, law, stiffness set, plane), how it ended ([`Status`]) and its measures.
+//!
+//! Every command makes its rows the same way: a [`super::campaign::Request`] (checked,
+//! its laws fitted to the robot) run by [`super::campaign::execute`], one row per engine
+//! stream. The JSON of a row is what the command line prints (`--json`), what an MCAP
+//! recording's summary metadata holds and what campaign tables are cut from; its keys
+//! and strings do not depend on the Rust types behind them.
+
+use serde::{Serialize, Serializer};
+
+use super::{Differences, Metrics, Mode, Outcome, Timing, Trace};
+use crate::control::Law;
+use crate::engine::EngineKind;
+use crate::format::number;
+use crate::robot::Plane;
+use crate::robot::description::StiffnessSet;
+
+/// The budget that ended a run before its end.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Budget {
+    /// The adaptive integrator used up its step budget
+    /// ([`crate::engine::continuous::Integrator::max_steps`]).
+    Steps {
+        /// The budget, integrator steps.
+        steps: usize,
+    },
+}
+
+impl std::fmt::Display for Budget {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Budget::Steps { steps } => write!(f, "step budget: {steps} integrator steps used up"),
+        }
+    }
+}
+
+/// A budget serialises as it reads.
+impl Serialize for Budget {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// How a run ended, with where and why.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Status {
+    /// It reached its end within the divergence bounds.
+    Completed,
+    /// A signal left its bounds (or the integrator failed).
+    Diverged {
+        /// Simulation time, s.
+        at: f64,
+        /// The signal, named like the CSV columns ("u_1"), or the integrator's failure.
+        signal: String,
+    },
+    /// Its controller died, hung or sent bad data.
+    Failed {
+        /// Simulation time of the control period that met the fault, s.
+        at: f64,
+        /// What the controller did ("the controller exited (exit status: 1) at t = 0.5 s").
+        cause: String,
+    },
+    /// A signal to the process stopped it.
+    Interrupted {
+        /// Simulation time reached, s.
+        at: f64,
+    },
+    /// A budget ended it.
+    Unfinished {
+        /// Simulation time reached, s.
+        at: f64,
+        /// Which budget.
+        cause: Budget,
+    },
+}
+
+/// A status as the columns of a row's JSON and of a campaign table: its name, then the
+/// time and cause of each kind of ending (null unless it ended that way).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StatusFields {
+    /// "completed", "diverged", "failed", "interrupted" or "unfinished".
+    pub status: &'static str,
+    /// Time of divergence, s.
+    pub diverged_at: Option<f64>,
+    /// The signal that left its bounds.
+    pub diverged_signal: Option<String>,
+    /// Simulation time at which a signal stopped the run, s.
+    pub interrupted_at: Option<f64>,
+    /// Simulation time at which a budget ended the run, s.
+    pub unfinished_at: Option<f64>,
+    /// The budget that ended it ("step budget: 2000 integrator steps used up").
+    pub unfinished_cause: Option<String>,
+    /// Simulation time of the control period at which the controller failed, s.
+    pub failed_at: Option<f64>,
+    /// What the controller did.
+    pub failed_cause: Option<String>,
+}
+
+impl Status {
+    /// Its name, as in JSON and tables.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Status::Completed => "completed",
+            Status::Diverged { .. } => "diverged",
+            Status::Failed { .. } => "failed",
+            Status::Interrupted { .. } => "interrupted",
+            Status::Unfinished { .. } => "unfinished",
+        }
+    }
+
+    /// Its columns.
+    pub fn fields(&self) -> StatusFields {
+        let mut f = StatusFields {
+            status: self.name(),
+            diverged_at: None,
+            diverged_signal: None,
+            interrupted_at: None,
+            unfinished_at: None,
+            unfinished_cause: None,
+            failed_at: None,
+            failed_cause: None,
+        };
+        match self {
+            Status::Completed => {}
+            Status::Diverged { at, signal } => {
+                (f.diverged_at, f.diverged_signal) = (Some(*at), Some(signal.clone()))
+            }
+            Status::Failed { at, cause } => {
+                (f.failed_at, f.failed_cause) = (Some(*at), Some(cause.clone()))
+            }
+            Status::Interrupted { at } => f.interrupted_at = Some(*at),
+            Status::Unfinished { at, cause } => {
+                (f.unfinished_at, f.unfinished_cause) = (Some(*at), Some(cause.to_string()))
+            }
+        }
+        f
+    }
+
+    /// With its time and cause: "diverged at 0.0123 s (u_1)", "failed at 0.5 s (the
+    /// controller exited …)", "interrupted at 2.5 s", "unfinished at 0.4 s (step
+    /// budget: …)" or "completed".
+    pub fn describe(&self) -> String {
+        match self {
+            Status::Completed => "completed".into(),
+            Status::Diverged { at, signal } => format!("diverged at {} s ({signal})", number(*at)),
+            Status::Failed { at, cause } => format!("failed at {} s ({cause})", number(*at)),
+            Status::Interrupted { at } => format!("interrupted at {} s", number(*at)),
+            Status::Unfinished { at, cause } => {
+                format!("unfinished at {} s ({cause})", number(*at))
+            }
+        }
+    }
+}
+
+/// A status serialises as its [`StatusFields`] (a row flattens them into its own keys).
+impl Serialize for Status {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        self.fields().serialize(s)
+    }
+}
+
+/// A law serialises as its command-line name (for `external:CMD`, the command line).
+pub(crate) fn law_name<S: Serializer>(law: &Law, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(law.name())
+}
+
+/// The summary of one run (JSON keys are the field names; the status's are
+/// [`StatusFields`]').
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Row {
+    /// The engine of this stream.
+    pub engine: EngineKind,
+    /// Sampled or continuous.
+    pub mode: Mode,
+    /// The law (JSON: its command-line name).
+    #[serde(serialize_with = "law_name")]
+    pub controller: Law,
+    /// Its equation in the paper.
+    pub equation: &'static str,
+    /// Name of the stiffness set.
+    pub stiffness_set: String,
+    /// K_i, N·m/rad.
+    pub stiffness: Vec<f64>,
+    /// Plane of motion.
+    pub plane: Plane,
+    /// Control rate, Hz.
+    pub rate: f64,
+    /// Requested duration, s.
+    pub duration: f64,
+    /// RMS |q̃1|, rad.
+    pub rms_error: f64,
+    /// Final |q̃1|, rad.
+    pub final_error: f64,
+    /// Peak |u_i|, N·m.
+    pub peak_torque: f64,
+    /// RMS |u|, N·m.
+    pub rms_torque: f64,
+    /// Σ|Δu| over the control grid and the joints, N·m.
+    pub torque_variation: f64,
+    /// How it ended.
+    #[serde(flatten)]
+    pub status: Status,
+    /// max over the run of |x_mujoco − x_analytic|∞ (MuJoCo rows of lockstep runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_state_difference: Option<f64>,
+    /// max over the run of |u_mujoco − u_analytic|∞, N·m (MuJoCo rows of lockstep runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_torque_difference: Option<f64>,
+    /// max over the run of |q̃1_mujoco − q̃1_analytic|∞, rad (MuJoCo rows of lockstep runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_tracking_difference: Option<f64>,
+    /// All measures.
+    pub metrics: Metrics,
+    /// The run's samples, when the campaign was asked to keep them (not in JSON).
+    #[serde(skip)]
+    pub trace: Option<Trace>,
+}
+
+impl Row {
+    /// The row of one run.
+    pub fn new(
+        controller: impl Into<Law>,
+        stiffness: &StiffnessSet,
+        plane: Plane,
+        timing: &Timing,
+        duration: f64,
+        outcome: Outcome,
+    ) -> Row {
+        let controller = controller.into();
+        let status = outcome.status();
+        let m = outcome.metrics;
+        Row {
+            engine: outcome.engine,
+            mode: timing.mode,
+            equation: controller.equation(),
+            controller,
+            stiffness_set: stiffness.name.clone(),
+            stiffness: stiffness.stiffness.clone(),
+            plane,
+            rate: timing.rate,
+            duration,
+            rms_error: m.rms_error,
+            final_error: m.final_error,
+            peak_torque: m.peak_torque,
+            rms_torque: m.rms_torque,
+            torque_variation: m.torque_variation,
+            status,
+            max_state_difference: None,
+            max_torque_difference: None,
+            max_tracking_difference: None,
+            metrics: m,
+            trace: None,
+        }
+    }
+
+    /// The row with the engine differences of a lockstep run.
+    pub fn with_differences(self, d: Differences) -> Row {
+        Row {
+            max_state_difference: Some(d.max_state_difference),
+            max_torque_difference: Some(d.max_torque_difference),
+            max_tracking_difference: Some(d.max_tracking_difference),
+            ..self
+        }
+    }
+
+    /// Whether the run left its bounds.
+    pub fn diverged(&self) -> bool {
+        matches!(self.status, Status::Diverged { .. })
+    }
+
+    /// Whether its controller failed.
+    pub fn failed(&self) -> bool {
+        matches!(self.status, Status::Failed { .. })
+    }
+
+    /// Whether a signal stopped it.
+    pub fn interrupted(&self) -> bool {
+        matches!(self.status, Status::Interrupted { .. })
+    }
+
+    /// Whether the run reached its end within the bounds.
+    pub fn completed(&self) -> bool {
+        self.status == Status::Completed
+    }
+
+    /// The status with its time and cause ([`Status::describe`]).
+    pub fn describe_status(&self) -> String {
+        self.status.describe()
+    }
+}
