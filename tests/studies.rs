@@ -167,3 +167,57 @@ fn the_robustness_matrix_measures_each_effect_against_the_nominal_run() {
         result.ratio(1, 1, rms)
     );
 }
+
+/// A study is a campaign plus its figures: the noise study's rows are, bit for bit, the
+/// rows of the campaign file that declares its runs, run one request per run as
+/// `flexjoint campaign` runs them (the rigid baseline's row is its rigid model's).
+#[test]
+fn the_noise_study_makes_the_rows_of_its_campaign_file() {
+    use flexjoint::control::Registry;
+    use flexjoint::experiment::matrix::Campaign;
+    use flexjoint::experiment::{Progress, Stop};
+
+    let options = noise::Options {
+        levels: vec![0.0, 1e-4],
+        duration: 0.5,
+        seed: 3,
+        controllers: vec![
+            ControllerKind::Passivity.into(),
+            ControllerKind::SlotineLi.into(),
+        ],
+        ..Default::default()
+    };
+    let setup = study_setup("noise-campaign");
+    let study = noise::run(&setup, &options).unwrap();
+    std::fs::create_dir_all(&setup.out).unwrap();
+    let file = setup.out.join("noise.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[campaign]\nseed = 3\n\n[matrix]\nmodel = [{:?}]\ncontroller = [\"passivity\", \"slotine-li\"]\n\
+             effects = [\"none\", \"noise=0.0001\"]\nduration = [0.5]\n",
+            crate::util::model_path("arm2.toml")
+        ),
+    )
+    .unwrap();
+    let campaign = Campaign::load(&file, &Registry::builtin()).unwrap();
+    let runs = campaign.runs();
+    assert_eq!(runs.len(), study.runs.len());
+    for run in &runs {
+        let rows = campaign
+            .rows(run, None, &Stop::default(), &Progress::default())
+            .unwrap();
+        let sigma = if run.effects.is_empty() { 0.0 } else { 1e-4 };
+        let same: Vec<&Row> = study
+            .runs
+            .iter()
+            .filter(|(s, r)| {
+                *s == sigma
+                    && r.controller == run.controller
+                    && r.stiffness_set == run.stiffness_set
+            })
+            .map(|(_, r)| r)
+            .collect();
+        assert_eq!(same, rows.iter().collect::<Vec<_>>(), "{}", run.label());
+    }
+}

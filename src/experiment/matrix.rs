@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use super::campaign::{self, CampaignError, Engines, ReferenceKind, Request};
-use super::{Mode, Progress, Stop, Timing};
+use super::{Mode, Progress, Row, Stop, Timing};
 use crate::control::{Law, Registry};
 use crate::effects::Effect;
 use crate::format::number;
@@ -219,6 +219,27 @@ pub struct Block {
     pub durations: Vec<f64>,
     /// Planes of motion.
     pub planes: Vec<Plane>,
+}
+
+impl Block {
+    /// The cross product of `controllers` with every other list at its default, as a
+    /// `[matrix]` table that gives only `controller`: the first robot, its default
+    /// stiffness sets, no effect, the exact model, arm.md's sinusoid, sampled at 1 kHz,
+    /// 10 s, horizontal. A study sets the lists it varies.
+    pub fn new(controllers: Vec<Law>) -> Block {
+        Block {
+            models: vec![0],
+            controllers,
+            stiffness_sets: None,
+            effects: vec![Vec::new()],
+            parameter_errors: vec![0.0],
+            references: vec![ReferenceKind::Sinusoid],
+            modes: vec![Mode::Sampled],
+            rates: vec![1000.0],
+            durations: vec![10.0],
+            planes: vec![Plane::Horizontal],
+        }
+    }
 }
 
 /// A campaign file, loaded and checked.
@@ -677,6 +698,58 @@ impl Campaign {
                 ("run_id".to_string(), run.id()),
             ]),
         }
+    }
+
+    /// The rows of `run`, as every command makes them: its request through
+    /// [`campaign::execute`] (the options checked, the law fitted to the robot, then the
+    /// runner), one row per engine stream.
+    pub fn rows(
+        &self,
+        run: &RunSpec,
+        mcap_folder: Option<&Path>,
+        stop: &Stop,
+        progress: &Progress,
+    ) -> Result<Vec<Row>, CampaignError> {
+        campaign::execute(&self.request(run, mcap_folder, stop, progress))
+    }
+
+    /// The request that runs `runs` together, runs that differ only in law and stiffness
+    /// set (one cell of the matrix): one request of several laws and sets, as
+    /// `flexjoint run` makes, whose checks (the sample budget) are the cell's. No files.
+    /// `None` if `runs` is empty.
+    pub fn cell_request(&self, runs: &[RunSpec], stop: &Stop) -> Option<Request> {
+        let first = runs.first()?;
+        let mut request = self.request(first, None, stop, &Progress::default());
+        request.controllers.clear();
+        request.stiffness_sets.clear();
+        for run in runs {
+            debug_assert_eq!(
+                (RunSpec {
+                    controller: first.controller.clone(),
+                    stiffness_set: first.stiffness_set.clone(),
+                    stiffness: first.stiffness.clone(),
+                    ..run.clone()
+                })
+                .id(),
+                first.id(),
+                "the runs of a cell differ only in law and stiffness set"
+            );
+            if !request.controllers.contains(&run.controller) {
+                request.controllers.push(run.controller.clone());
+            }
+            if !request
+                .stiffness_sets
+                .iter()
+                .any(|s| s.name == run.stiffness_set)
+            {
+                request.stiffness_sets.push(StiffnessSet {
+                    name: run.stiffness_set.clone(),
+                    stiffness: run.stiffness.clone(),
+                });
+            }
+        }
+        request.provenance.remove("run_id");
+        Some(request)
     }
 
     /// Every run can run: its options go together and its law fits its robot.

@@ -22,7 +22,7 @@ use std::sync::Mutex;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::campaign::{self, CampaignError};
+use super::campaign::CampaignError;
 use super::matrix::{Campaign, RunSpec, VERSION};
 use super::{Progress, Row, Stop};
 use crate::log::table::{Cell, Kind, Table, TableError};
@@ -293,17 +293,18 @@ pub fn execute(campaign: &Campaign, execution: &Execution) -> Result<Summary, St
     let newly = Mutex::new(0usize);
     todo.par_iter()
         .try_for_each(|run| -> Result<(), StoreError> {
-            let request = campaign.request(
-                run,
-                campaign.mcap.then_some(mcap.as_path()),
-                &execution.stop,
-                &execution.progress,
-            );
-            let rows = campaign::execute(&request).map_err(|cause| StoreError::Run {
-                index: run.index,
-                label: run.label(),
-                cause: Box::new(cause),
-            })?;
+            let rows = campaign
+                .rows(
+                    run,
+                    campaign.mcap.then_some(mcap.as_path()),
+                    &execution.stop,
+                    &execution.progress,
+                )
+                .map_err(|cause| StoreError::Run {
+                    index: run.index,
+                    label: run.label(),
+                    cause: Box::new(cause),
+                })?;
             // A run a signal cut short is not a result: it runs again on the next start.
             if rows.iter().any(Row::interrupted) {
                 return Ok(());

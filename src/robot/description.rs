@@ -662,10 +662,16 @@ impl Description {
         }
     }
 
-    /// Resolves a command-line stiffness: a set name, or comma-separated values.
+    /// Resolves a command-line stiffness: the name of one of the [default
+    /// sets](Self::default_stiffness_sets) (`nominal` on a model that defines none), or
+    /// comma-separated values.
     pub fn stiffness_set(&self, spec: &str) -> Result<StiffnessSet, ModelError> {
-        if let Some(set) = self.stiffness_sets.iter().find(|s| s.name == spec) {
-            return Ok(set.clone());
+        if let Some(set) = self
+            .default_stiffness_sets()
+            .into_iter()
+            .find(|s| s.name == spec)
+        {
+            return Ok(set);
         }
         let values: Result<Vec<f64>, _> =
             spec.split(',').map(|v| v.trim().parse::<f64>()).collect();

@@ -4,6 +4,14 @@
 //! noise sensitivity ([`noise`]), robustness to unmodelled effects ([`robustness`]) and
 //! the lowest zero-order-hold rate each law survives ([`sampling`]).
 //!
+//! A study is a campaign plus its figures: its runs are [`Block`]s of a
+//! [`Campaign`] on the study's robot, expanded into [`crate::experiment::matrix::RunSpec`]s
+//! and run through the same request, checks and runner as `flexjoint run` and
+//! `flexjoint campaign` ([`Setup::rows`]); what a study adds is which cells it asks for
+//! (a column of the robustness matrix, a noise level, a rate of the bisection) and the
+//! tables and figures it draws from their rows. The continuity sweep, which starts runs
+//! off arm.md's start and on grids of its own, runs its scenarios directly.
+//!
 //! Every study runs its independent runs in parallel (rayon) in a fixed order, so its
 //! results do not depend on the thread count; a progress bar shows on a terminal only.
 
@@ -24,8 +32,9 @@ use std::collections::BTreeMap;
 use rayon::prelude::*;
 
 use crate::control::{ControllerKind, Law};
-use crate::experiment::campaign::{CampaignError, Engines, ReferenceKind, Request};
-use crate::experiment::{RecordError, Stop, Timing};
+use crate::experiment::campaign::{self, CampaignError, Engines, ReferenceKind, Request};
+use crate::experiment::matrix::{Block, CONVERGED_FINAL_ERROR, Campaign};
+use crate::experiment::{RecordError, Row, Stop, Timing};
 use crate::report::figures::FigureError;
 use crate::robot::description::{ModelError, StiffnessSet};
 use crate::robot::{Description, Plane};
@@ -124,6 +133,49 @@ impl Setup {
             max_samples: self.max_samples,
             provenance: self.provenance.clone(),
         }
+    }
+
+    /// The campaign `name` of `blocks` on the setup's robot and in its plane, on
+    /// `engines`, its noise seeded by `seed`: what a study runs, as a campaign file would
+    /// declare it (each block's `models` and `planes` are the setup's).
+    pub fn campaign(
+        &self,
+        name: &str,
+        engines: Engines,
+        seed: u64,
+        blocks: Vec<Block>,
+    ) -> Campaign {
+        Campaign {
+            path: self.out.join(format!("{name}.toml")),
+            name: name.into(),
+            description: String::new(),
+            engines,
+            seed,
+            models: vec![self.description.clone()],
+            blocks: blocks
+                .into_iter()
+                .map(|b| Block {
+                    models: vec![0],
+                    planes: vec![self.plane],
+                    ..b
+                })
+                .collect(),
+            draws: None,
+            mcap: false,
+            converged_final_error: CONVERGED_FINAL_ERROR,
+        }
+    }
+
+    /// The rows of `campaign`, whose runs differ only in law and stiffness set, in its
+    /// order: one request ([`Campaign::cell_request`]) under the setup's sample budget and
+    /// stop, through [`campaign::execute`].
+    pub fn rows(&self, campaign: &Campaign) -> Result<Vec<Row>, StudyError> {
+        let Some(mut request) = campaign.cell_request(&campaign.runs(), &self.stop) else {
+            return Ok(Vec::new());
+        };
+        request.max_samples = self.max_samples;
+        request.provenance = self.provenance.clone();
+        Ok(campaign::execute(&request)?)
     }
 
     /// The model's stiffness sets (the paper's two for the default arm).

@@ -14,8 +14,9 @@ use std::path::PathBuf;
 use super::{Setup, StudyError, log_slope, write};
 use crate::control::Law;
 use crate::effects::Effect;
-use crate::experiment::campaign;
-use crate::experiment::{Mode, Row, Timing};
+use crate::experiment::Row;
+use crate::experiment::campaign::Engines;
+use crate::experiment::matrix::Block;
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
 
@@ -72,24 +73,32 @@ const MEASURES: [(&str, &str, Measure); 2] = [
     }),
 ];
 
-/// Runs the study on the model's stiffness sets, one campaign per level.
-pub fn run(setup: &Setup, options: &Options) -> Result<Noise, StudyError> {
-    let timing = Timing {
-        rate: options.rate,
-        ..Timing::paper(Mode::Sampled)
-    };
-    let campaigns = setup.parallel("noise", &options.levels, |&sigma| {
-        let mut request = setup.request(
-            options.controllers.clone(),
-            setup.stiffness_sets(),
-            timing,
-            options.duration,
-        );
-        request.seed = options.seed;
-        if sigma > 0.0 {
-            request.effects = vec![Effect::Noise(sigma)];
+impl Options {
+    /// The runs of noise level `sigma`: every law at every stiffness set of the model,
+    /// sampled at the options' rate, with the `noise` effect at σ (none at 0).
+    pub fn block(&self, sigma: f64) -> Block {
+        Block {
+            effects: vec![match sigma > 0.0 {
+                true => vec![Effect::Noise(sigma)],
+                false => Vec::new(),
+            }],
+            rates: vec![self.rate],
+            durations: vec![self.duration],
+            ..Block::new(self.controllers.clone())
         }
-        campaign::execute(&request)
+    }
+}
+
+/// Runs the study on the model's stiffness sets, one campaign per level, on the
+/// analytic model, the noise seeded by the options' seed.
+pub fn run(setup: &Setup, options: &Options) -> Result<Noise, StudyError> {
+    let campaigns = setup.parallel("noise", &options.levels, |&sigma| {
+        setup.rows(&setup.campaign(
+            "noise",
+            Engines::Analytic,
+            options.seed,
+            vec![options.block(sigma)],
+        ))
     });
     let mut runs = Vec::new();
     for (&sigma, rows) in options.levels.iter().zip(campaigns) {

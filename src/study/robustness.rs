@@ -11,8 +11,9 @@ use std::path::PathBuf;
 use super::{Setup, StudyError, write};
 use crate::control::Law;
 use crate::effects::Effect;
-use crate::experiment::campaign::{self, Engines};
-use crate::experiment::{Mode, Row, Timing};
+use crate::experiment::Row;
+use crate::experiment::campaign::Engines;
+use crate::experiment::matrix::Block;
 use crate::report::figures;
 use crate::report::tables::{Table, sci};
 
@@ -105,24 +106,31 @@ impl Options {
     }
 }
 
-/// Runs the matrix on the model's stiffness sets, one campaign per column.
+impl Column {
+    /// The column's runs: every law at every stiffness set of the model, with the
+    /// column's effects and parameter error, at the options' rate and duration.
+    pub fn block(&self, options: &Options) -> Block {
+        Block {
+            effects: vec![self.effects.clone()],
+            parameter_errors: vec![self.parameter_error],
+            rates: vec![options.rate],
+            durations: vec![options.duration],
+            ..Block::new(options.controllers.clone())
+        }
+    }
+}
+
+/// Runs the matrix on the model's stiffness sets, one campaign per column (the
+/// campaign `campaigns/robustness.toml` declares with the default options), on MuJoCo.
 pub fn run(setup: &Setup, options: &Options) -> Result<Robustness, StudyError> {
     let columns = options.columns();
-    let timing = Timing {
-        rate: options.rate,
-        ..Timing::paper(Mode::Sampled)
-    };
     let results = setup.parallel("robustness", &columns, |column| {
-        let mut request = setup.request(
-            options.controllers.clone(),
-            setup.stiffness_sets(),
-            timing,
-            options.duration,
-        );
-        request.engines = Engines::Mujoco;
-        request.effects = column.effects.clone();
-        request.parameter_error = column.parameter_error;
-        campaign::execute(&request)
+        setup.rows(&setup.campaign(
+            "robustness",
+            Engines::Mujoco,
+            1,
+            vec![column.block(options)],
+        ))
     });
     let rows = results.into_iter().collect::<Result<Vec<_>, _>>()?;
     Ok(Robustness {

@@ -8,13 +8,18 @@
 //! set-point laws' slow settling). Convergence is taken to be monotone in the
 //! rate (faster sampling is closer to the continuous law, which converges); the scan
 //! shows where that holds.
+//!
+//! Every run, of the bisection and of the scan, is a campaign of one run
+//! ([`super::Setup::rows`]): it passes the checks of every command (the law fits the
+//! robot, the sample budget) before it runs.
 
 use std::path::PathBuf;
 
 use super::{Setup, StudyError, paper_order, write};
 use crate::control::{self, ControllerKind};
-use crate::experiment::Row;
-use crate::experiment::{self, ForDof, Mode, Timing, dispatch};
+use crate::experiment::campaign::Engines;
+use crate::experiment::matrix::Block;
+use crate::experiment::{self, Mode, Row, Timing};
 use crate::format::number;
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
@@ -149,7 +154,7 @@ pub fn run(setup: &Setup, options: &Options) -> Result<Sampling, StudyError> {
             number(setup.max_samples)
         )));
     }
-    dispatch(setup.description.dof(), Study { setup, options })
+    Study { setup, options }.run_all()
 }
 
 struct Study<'a> {
@@ -158,56 +163,57 @@ struct Study<'a> {
 }
 
 impl Study<'_> {
+    /// The row of one run of `controller` at `set` in `mode` at `rate`: a campaign of
+    /// one run.
+    fn run(
+        &self,
+        controller: &control::Law,
+        set: &StiffnessSet,
+        mode: Mode,
+        rate: f64,
+    ) -> Result<Row, StudyError> {
+        let block = Block {
+            stiffness_sets: Some(vec![set.name.clone()]),
+            modes: vec![mode],
+            rates: vec![rate],
+            durations: vec![self.options.duration],
+            ..Block::new(vec![controller.clone()])
+        };
+        let rows = self.setup.rows(&self.setup.campaign(
+            "sampling",
+            Engines::Analytic,
+            1,
+            vec![block],
+        ))?;
+        Ok(rows.into_iter().next().expect("a run has a row"))
+    }
+
     /// One sampled run at `rate`.
-    fn probe<const N: usize>(
+    fn probe(
         &self,
         controller: &control::Law,
         set: &StiffnessSet,
         rate: f64,
     ) -> Result<Row, StudyError> {
-        let timing = Timing {
-            rate,
-            ..Timing::paper(Mode::Sampled)
-        };
-        let request = self.setup.request(
-            vec![controller.clone()],
-            vec![set.clone()],
-            timing,
-            self.options.duration,
-        );
-        let scenario = request.scenario::<N>(controller.clone(), set)?;
-        let outcome = experiment::run(&scenario, &mut ())?;
-        Ok(Row::new(
-            controller.clone(),
-            set,
-            self.setup.plane,
-            &timing,
-            self.options.duration,
-            outcome,
-        ))
+        self.run(controller, set, Mode::Sampled, rate)
     }
 
     /// The law's limit: the tolerance, or twice its final |q̃1| in continuous time.
     /// An external law runs only under a hold: its limit is the tolerance.
-    fn limit<const N: usize>(
-        &self,
-        controller: &control::Law,
-        set: &StiffnessSet,
-    ) -> Result<f64, StudyError> {
+    fn limit(&self, controller: &control::Law, set: &StiffnessSet) -> Result<f64, StudyError> {
         if matches!(controller, control::Law::External(_)) {
             return Ok(self.options.tolerance);
         }
-        let request = self.setup.request(
-            vec![controller.clone()],
-            vec![set.clone()],
-            Timing::paper(Mode::Continuous),
-            self.options.duration,
-        );
-        let outcome = experiment::run(&request.scenario::<N>(controller.clone(), set)?, &mut ())?;
-        let own = if outcome.divergence.is_none() {
-            2.0 * outcome.metrics.final_error
-        } else {
+        let row = self.run(
+            controller,
+            set,
+            Mode::Continuous,
+            Timing::paper(Mode::Continuous).rate,
+        )?;
+        let own = if row.diverged() {
             0.0
+        } else {
+            2.0 * row.final_error
         };
         Ok(self.options.tolerance.max(own))
     }
@@ -217,18 +223,15 @@ impl Study<'_> {
     }
 
     /// Bisection on log(rate) between `min_rate` and `max_rate`, with the law's limit.
-    fn threshold<const N: usize>(
+    fn threshold(
         &self,
         controller: &control::Law,
         set: &StiffnessSet,
     ) -> Result<(Threshold, f64), StudyError> {
         let o = self.options;
-        let limit = self.limit::<N>(controller, set)?;
+        let limit = self.limit(controller, set)?;
         let converges = |rate: f64| -> Result<bool, StudyError> {
-            Ok(Self::converges(
-                &self.probe::<N>(controller, set, rate)?,
-                limit,
-            ))
+            Ok(Self::converges(&self.probe(controller, set, rate)?, limit))
         };
         let (mut lo, mut hi) = (o.min_rate, o.max_rate);
         if converges(lo)? {
@@ -256,10 +259,9 @@ impl Study<'_> {
     }
 }
 
-impl ForDof for Study<'_> {
-    type Output = Result<Sampling, StudyError>;
-
-    fn call<const N: usize>(self) -> Self::Output {
+impl Study<'_> {
+    /// Every threshold and every run of the scan.
+    fn run_all(self) -> Result<Sampling, StudyError> {
         let sets = self.setup.stiffness_sets();
         let pairs: Vec<(&control::Law, &StiffnessSet)> = sets
             .iter()
@@ -283,10 +285,8 @@ impl ForDof for Study<'_> {
             Scan(f64, Box<Row>),
         }
         let done = self.setup.parallel("sampling", &tasks, |task| match *task {
-            Task::Threshold(c, s) => self.threshold::<N>(c, s).map(Done::Threshold),
-            Task::Scan(c, s, r) => self
-                .probe::<N>(c, s, r)
-                .map(|row| Done::Scan(r, Box::new(row))),
+            Task::Threshold(c, s) => self.threshold(c, s).map(Done::Threshold),
+            Task::Scan(c, s, r) => self.probe(c, s, r).map(|row| Done::Scan(r, Box::new(row))),
         });
         let mut laws: Vec<Law> = Vec::new();
         for (task, result) in tasks.iter().zip(done) {
