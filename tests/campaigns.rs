@@ -541,3 +541,27 @@ fn the_shipped_campaigns_load_with_their_stated_sizes() {
         d.link_errors.iter().all(|e| e.abs() <= 0.3)
     }));
 }
+
+/// A run's id is a hash of its resolved scenario: the types behind a run's fields do not
+/// enter it, so that the ids of the shipped campaigns (and the folders that resume them)
+/// stay what they were. The digest of every id, in order, of both shipped campaigns.
+#[test]
+fn the_run_ids_of_the_shipped_campaigns_are_stable() {
+    use sha2::{Digest, Sha256};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("campaigns");
+    let mut ids = String::new();
+    for file in ["robustness.toml", "monte-carlo.toml"] {
+        let campaign = Campaign::load(&root.join(file), &Registry::builtin()).unwrap();
+        for run in campaign.runs() {
+            ids += &run.id();
+        }
+    }
+    let digest: String = Sha256::digest(ids.as_bytes())
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    assert_eq!(
+        digest,
+        "f09aa38b6ed58a65e8b336e8164708a3416fc01587ad8af02c3dd9dca98502fa"
+    );
+}

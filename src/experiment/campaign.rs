@@ -25,8 +25,10 @@ use crate::robot::description::{ModelError, StiffnessSet};
 use crate::robot::mjcf::{self, MjcfError, Variant};
 use crate::robot::{Description, Plane};
 
-/// Which desired trajectory.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which desired trajectory (serialised as in campaign files: `sinusoid`,
+/// `rest-to-rest`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum ReferenceKind {
     /// arm.md's sinusoid.
     Sinusoid,
@@ -34,8 +36,9 @@ pub enum ReferenceKind {
     RestToRest,
 }
 
-/// Which simulators.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which simulators (serialised as in campaign files: `analytic`, `mujoco`, `both`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Engines {
     /// The analytic Spong model (the rigid model for the rigid baseline).
     Analytic,

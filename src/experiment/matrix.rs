@@ -290,12 +290,13 @@ pub struct RunSpec {
     pub stiffness_set: String,
     /// Its K_i, N·m/rad.
     pub stiffness: Vec<f64>,
-    /// The effects, as `--effect` writes them.
-    pub effects: Vec<String>,
+    /// The effects (their id hashes them as `--effect` writes them).
+    #[serde(serialize_with = "effect_labels")]
+    pub effects: Vec<Effect>,
     /// Relative error of the controllers' link parameters.
     pub parameter_error: f64,
     /// The desired trajectory.
-    pub reference: &'static str,
+    pub reference: ReferenceKind,
     /// Sampled or continuous.
     pub mode: Mode,
     /// Control rate, Hz.
@@ -303,9 +304,9 @@ pub struct RunSpec {
     /// Duration, s.
     pub duration: f64,
     /// Plane of motion.
-    pub plane: &'static str,
+    pub plane: Plane,
     /// The simulators.
-    pub engine: &'static str,
+    pub engine: Engines,
     /// Seed of the run's measurement noise.
     pub seed: u64,
     /// The Monte Carlo draw, if any.
@@ -329,6 +330,15 @@ impl RunSpec {
         hex(&Sha256::digest(json.as_bytes()))[..16].to_string()
     }
 
+    /// The effects as `--effect` writes them, space-separated ("" for none).
+    pub fn effects_label(&self) -> String {
+        self.effects
+            .iter()
+            .map(Effect::label)
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
     /// The run in a few words, for messages.
     pub fn label(&self) -> String {
         let mut label = format!(
@@ -338,13 +348,17 @@ impl RunSpec {
             self.stiffness_set
         );
         if !self.effects.is_empty() {
-            label += &format!(" with {}", self.effects.join(" "));
+            label += &format!(" with {}", self.effects_label());
         }
         if let Some(d) = &self.draw {
             label += &format!(", draw {}", d.index);
         }
         label
     }
+}
+
+fn effect_labels<S: serde::Serializer>(effects: &[Effect], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(effects.iter().map(Effect::label))
 }
 
 fn hex(bytes: &[u8]) -> String {
@@ -587,17 +601,14 @@ impl Campaign {
                                                         controller: controller.clone(),
                                                         stiffness_set: set.name.clone(),
                                                         stiffness: set.stiffness.clone(),
-                                                        effects: effects
-                                                            .iter()
-                                                            .map(Effect::label)
-                                                            .collect(),
+                                                        effects: effects.clone(),
                                                         parameter_error,
-                                                        reference: reference_name(reference),
+                                                        reference,
                                                         mode,
                                                         rate,
                                                         duration,
-                                                        plane: plane.name(),
-                                                        engine: engines_name(self.engines),
+                                                        plane,
+                                                        engine: self.engines,
                                                         seed: self.seed_of(draw.as_ref()),
                                                         draw,
                                                     });
@@ -649,11 +660,7 @@ impl Campaign {
         progress: &Progress,
     ) -> Request {
         let description = self.models[run.model_index].clone();
-        let mut effects: Vec<Effect> = run
-            .effects
-            .iter()
-            .map(|e| Effect::parse(e).expect("labels parse"))
-            .collect();
+        let mut effects = run.effects.clone();
         let mut link_errors = Vec::new();
         if let Some(d) = &run.draw {
             link_errors = d.link_errors.clone();
@@ -671,16 +678,8 @@ impl Campaign {
                 name: run.stiffness_set.clone(),
                 stiffness: run.stiffness.clone(),
             }],
-            plane: if run.plane == Plane::Vertical.name() {
-                Plane::Vertical
-            } else {
-                Plane::Horizontal
-            },
-            reference: if run.reference == reference_name(ReferenceKind::RestToRest) {
-                ReferenceKind::RestToRest
-            } else {
-                ReferenceKind::Sinusoid
-            },
+            plane: run.plane,
+            reference: run.reference,
             duration: run.duration,
             timing,
             effects,
@@ -863,7 +862,8 @@ fn parse_block(
     distinct(path, "matrix.effects", &effects, |list| {
         list.iter().map(Effect::label).collect::<Vec<_>>().join(" ")
     })?;
-    let parameter_errors = m.parameter_error.unwrap_or_else(|| vec![0.0]);
+    let defaults = Block::new(Vec::new());
+    let parameter_errors = m.parameter_error.unwrap_or(defaults.parameter_errors);
     distinct(path, "matrix.parameter_error", &parameter_errors, |e| {
         number(*e)
     })?;
@@ -880,57 +880,60 @@ fn parse_block(
             ),
         ));
     }
-    let references = m
-        .reference
-        .unwrap_or_else(|| vec!["sinusoid".into()])
-        .iter()
-        .map(|r| match r.as_str() {
-            "sinusoid" => Ok(ReferenceKind::Sinusoid),
-            "rest-to-rest" => Ok(ReferenceKind::RestToRest),
-            other => Err(value_error(
-                path,
-                "matrix.reference",
-                format!("unknown reference '{other}' (expected sinusoid or rest-to-rest)"),
-            )),
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let references = match m.reference {
+        None => defaults.references,
+        Some(list) => list
+            .iter()
+            .map(|r| match r.as_str() {
+                "sinusoid" => Ok(ReferenceKind::Sinusoid),
+                "rest-to-rest" => Ok(ReferenceKind::RestToRest),
+                other => Err(value_error(
+                    path,
+                    "matrix.reference",
+                    format!("unknown reference '{other}' (expected sinusoid or rest-to-rest)"),
+                )),
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+    };
     distinct(path, "matrix.reference", &references, |r| {
         reference_name(*r)
     })?;
-    let modes = m
-        .mode
-        .unwrap_or_else(|| vec!["sampled".into()])
-        .iter()
-        .map(|r| match r.as_str() {
-            "sampled" => Ok(Mode::Sampled),
-            "continuous" => Ok(Mode::Continuous),
-            other => Err(value_error(
-                path,
-                "matrix.mode",
-                format!("unknown mode '{other}' (expected sampled or continuous)"),
-            )),
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let modes = match m.mode {
+        None => defaults.modes,
+        Some(list) => list
+            .iter()
+            .map(|r| match r.as_str() {
+                "sampled" => Ok(Mode::Sampled),
+                "continuous" => Ok(Mode::Continuous),
+                other => Err(value_error(
+                    path,
+                    "matrix.mode",
+                    format!("unknown mode '{other}' (expected sampled or continuous)"),
+                )),
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+    };
     distinct(path, "matrix.mode", &modes, |m| m.name())?;
-    let planes = m
-        .plane
-        .unwrap_or_else(|| vec!["horizontal".into()])
-        .iter()
-        .map(|r| match r.as_str() {
-            "horizontal" => Ok(Plane::Horizontal),
-            "vertical" => Ok(Plane::Vertical),
-            other => Err(value_error(
-                path,
-                "matrix.plane",
-                format!("unknown plane '{other}' (expected horizontal or vertical)"),
-            )),
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let planes = match m.plane {
+        None => defaults.planes,
+        Some(list) => list
+            .iter()
+            .map(|r| match r.as_str() {
+                "horizontal" => Ok(Plane::Horizontal),
+                "vertical" => Ok(Plane::Vertical),
+                other => Err(value_error(
+                    path,
+                    "matrix.plane",
+                    format!("unknown plane '{other}' (expected horizontal or vertical)"),
+                )),
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+    };
     distinct(path, "matrix.plane", &planes, |p| p.name())?;
-    let rates = m.rate.unwrap_or_else(|| vec![1000.0]);
+    let rates = m.rate.unwrap_or(defaults.rates);
     distinct(path, "matrix.rate", &rates, |r| number(*r))?;
     finite_positive(path, "matrix.rate", &rates)?;
-    let durations = m.duration.unwrap_or_else(|| vec![10.0]);
+    let durations = m.duration.unwrap_or(defaults.durations);
     distinct(path, "matrix.duration", &durations, |r| number(*r))?;
     finite_positive(path, "matrix.duration", &durations)?;
     Ok(Block {

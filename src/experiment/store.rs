@@ -23,7 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::campaign::CampaignError;
-use super::matrix::{Campaign, RunSpec, VERSION};
+use super::matrix::{Campaign, RunSpec, VERSION, engines_name, reference_name};
 use super::{Progress, Row, Stop};
 use crate::log::table::{Cell, Kind, Table, TableError};
 
@@ -488,7 +488,7 @@ fn cells(campaign: &Campaign, run: &RunSpec, row: &Row) -> Vec<Cell> {
         text(run.controller.equation()),
         text(&run.stiffness_set),
         Cell::Numbers(run.stiffness.clone()),
-        Cell::Text(run.effects.join(" ")),
+        Cell::Text(run.effects_label()),
         Cell::Number(run.parameter_error),
         Cell::OptionalCount(draw.map(|d| d.index as u64)),
         Cell::Numbers(link_errors.clone()),
@@ -497,12 +497,12 @@ fn cells(campaign: &Campaign, run: &RunSpec, row: &Row) -> Vec<Cell> {
                 .then(|| link_errors.iter().fold(0.0, |a: f64, e| a.max(e.abs()))),
         ),
         Cell::OptionalNumber(draw.and_then(|d| d.noise)),
-        text(run.reference),
+        text(reference_name(run.reference)),
         text(run.mode.name()),
         Cell::Number(run.rate),
         Cell::Number(run.duration),
-        text(run.plane),
-        text(run.engine),
+        text(run.plane.name()),
+        text(engines_name(run.engine)),
         Cell::Count(run.seed),
         text(row.engine.name()),
         text(status.status),
