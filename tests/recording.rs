@@ -10,9 +10,9 @@ use std::time::{Duration, Instant};
 use prost::Message;
 
 use flexjoint::control::ControllerKind;
-use flexjoint::experiment::record::Tee;
 use flexjoint::experiment::{Recorder, run};
 use flexjoint::log::mcap::{EPOCH, McapLog, Provenance, RunInfo, RunLog, log_time};
+use flexjoint::log::record::Tee;
 use flexjoint::log::scene::Scene;
 use flexjoint::robot::Plane;
 

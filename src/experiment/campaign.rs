@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 use nalgebra::SVector;
 use rayon::prelude::*;
 
-use super::record::{Tee, Trace};
 use super::{
     ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Row, Scenario, Stop, Timing,
     dispatch, run,
@@ -19,6 +18,7 @@ use crate::engine::EngineKind;
 use crate::format::number;
 use crate::log::csv::CsvRecorder;
 use crate::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
+use crate::log::record::{Tee, Trace};
 use crate::log::scene::Scene;
 use crate::reference::Reference;
 use crate::robot::description::{ModelError, StiffnessSet};

@@ -4,7 +4,7 @@
 use nalgebra::SVector;
 use serde::Serialize;
 
-use super::record::{RecordError, Recorder, Sample};
+use crate::log::record::{RecordError, Recorder, Sample};
 
 /// Tracking and effort measures of one run on its control grid.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]

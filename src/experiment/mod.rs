@@ -5,7 +5,6 @@
 pub mod campaign;
 pub mod matrix;
 pub mod metrics;
-pub mod record;
 pub mod row;
 pub mod runner;
 pub mod slurm;
@@ -21,10 +20,10 @@ use crate::control::{Controller, Gains, Law};
 use crate::effects::Effect;
 use crate::engine::continuous::Integrator;
 use crate::engine::{Engine, EngineKind, Rk4Engine};
+pub use crate::log::record::{Difference, RecordError, Recorder, Sample, Trace};
 use crate::reference::Reference;
 use crate::robot::{FlexibleJointRobot, State};
 pub use metrics::{Metrics, MetricsRecorder};
-pub use record::{Difference, RecordError, Recorder, Sample, Trace};
 pub use row::{Budget, Row, Status, StatusFields};
 pub use runner::{Differences, fastest_rate, run_continuous, run_lockstep, run_sampled};
 

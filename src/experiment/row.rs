@@ -13,6 +13,7 @@ use super::{Differences, Metrics, Mode, Outcome, Timing, Trace};
 use crate::control::Law;
 use crate::engine::EngineKind;
 use crate::format::number;
+use crate::log::mcap::{Ending, SummaryMessage};
 use crate::robot::Plane;
 use crate::robot::description::StiffnessSet;
 
@@ -288,5 +289,40 @@ impl Row {
     /// The status with its time and cause ([`Status::describe`]).
     pub fn describe_status(&self) -> String {
         self.status.describe()
+    }
+}
+
+/// A row as a recording summarises it: the summary message, the layout's labels and the
+/// row's JSON as the metadata record.
+impl From<&Row> for Ending {
+    fn from(row: &Row) -> Ending {
+        let status = row.status.fields();
+        let json = serde_json::to_value(row).expect("rows serialise");
+        Ending {
+            summary: SummaryMessage {
+                engine: row.engine.name().into(),
+                status: status.status.into(),
+                diverged_at: status.diverged_at.unwrap_or(f64::NAN),
+                diverged_signal: status.diverged_signal.clone().unwrap_or_default(),
+                rms_error: row.rms_error,
+                final_error: row.final_error,
+                peak_torque: row.peak_torque,
+                rms_torque: row.rms_torque,
+                torque_variation: row.torque_variation,
+                max_state_difference: row.max_state_difference.unwrap_or(f64::NAN),
+                max_torque_difference: row.max_torque_difference.unwrap_or(f64::NAN),
+            },
+            law: format!("{} {}", row.equation, row.controller.name()),
+            set: row.stiffness_set.clone(),
+            stiffness: row.stiffness.clone(),
+            diverged: status.diverged_at.zip(status.diverged_signal),
+            end_time: row.metrics.end_time,
+            metadata: json
+                .as_object()
+                .expect("a row is an object")
+                .iter()
+                .map(|(k, v)| (k.clone(), v.to_string()))
+                .collect(),
+        }
     }
 }

@@ -3,12 +3,12 @@
 use nalgebra::SVector;
 
 use super::metrics::MetricsRecorder;
-use super::record::{Difference, RecordError, Recorder, Sample};
 use super::{Budget, Divergence, Failure, Outcome, Scenario, Stop, Unfinished};
 use crate::control::{Controller, Output};
 use crate::effects::Loop;
 use crate::engine::continuous::{self, Ending};
 use crate::engine::{Engine, EngineKind};
+use crate::log::record::{Difference, RecordError, Recorder, Sample};
 use crate::reference::Jet;
 use crate::robot::{Plant, State};
 

@@ -5,7 +5,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crate::experiment::{RecordError, Recorder, Sample};
+use super::record::{RecordError, Recorder, Sample};
 
 /// Writes the samples of one engine to a CSV file as they arrive.
 #[derive(Debug)]

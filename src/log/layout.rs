@@ -22,8 +22,8 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Map, Value, json};
 
+use super::record::RecordError;
 use super::scene;
-use crate::experiment::RecordError;
 use crate::format::diag;
 use crate::robot::Plane;
 

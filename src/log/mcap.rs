@@ -42,9 +42,8 @@ use foxglove::messages::{FrameTransforms, SceneUpdate, Timestamp};
 use sha2::{Digest, Sha256};
 
 use super::layout;
+use super::record::{Difference, RecordError, Recorder, Sample};
 use super::scene::{Arm, Scene};
-use crate::experiment::{Difference, RecordError, Recorder, Sample};
-use crate::experiment::{Row, Status};
 use crate::robot::{Description, Plane};
 
 /// Log time of simulation time 0, ns.
@@ -162,7 +161,7 @@ pub struct EffectsMessage {
 pub struct SummaryMessage {
     /// The engine.
     pub engine: String,
-    /// How the run ended ([`Status::name`]).
+    /// How the run ended: "completed", "diverged", "failed", "interrupted" or "unfinished".
     pub status: String,
     /// Time of divergence, s (NaN if none).
     pub diverged_at: f64,
@@ -649,29 +648,32 @@ impl<'a, const N: usize> RunLog<'a, N> {
         Ok(self.engines.get_mut(engine).expect("inserted"))
     }
 
-    /// Ends the run's part: a summary message and metadata record per engine row, the
-    /// rest of the batch, and the run's entry in the file's layout.
-    pub fn finish(mut self, rows: &[Row]) -> Result<(), RecordError> {
+    /// Ends the run's part: a summary message and metadata record per engine row (each
+    /// an [`Ending`]: a [`crate::experiment::Row`] converts into one), the rest of the
+    /// batch, and the run's entry in the file's layout.
+    pub fn finish<R>(mut self, rows: &[R]) -> Result<(), RecordError>
+    where
+        for<'r> &'r R: Into<Ending>,
+    {
+        let rows: Vec<Ending> = rows.iter().map(Into::into).collect();
         if let Some(first) = rows.first() {
             let mut streams: Vec<layout::Stream> = self
                 .engines
                 .keys()
                 .map(|&engine| layout::Stream {
                     engine,
-                    diverged: rows.iter().find(|r| r.engine.name() == engine).and_then(
-                        |r| match &r.status {
-                            Status::Diverged { at, signal } => Some((*at, signal.clone())),
-                            _ => None,
-                        },
-                    ),
+                    diverged: rows
+                        .iter()
+                        .find(|r| r.summary.engine == engine)
+                        .and_then(|r| r.diverged.clone()),
                 })
                 .collect();
             streams.sort_by_key(|s| s.engine);
             let entry = layout::Run {
                 name: self.run.name.clone(),
                 order: self.run.order,
-                law: format!("{} {}", first.equation, first.controller.name()),
-                set: first.stiffness_set.clone(),
+                law: first.law.clone(),
+                set: first.set.clone(),
                 stiffness: first.stiffness.clone(),
                 plane: self.run.plane,
                 dof: N,
@@ -684,38 +686,36 @@ impl<'a, const N: usize> RunLog<'a, N> {
                 .unwrap_or_else(|p| p.into_inner())
                 .push(entry);
         }
-        let end = rows.iter().map(|r| r.metrics.end_time).fold(0.0, f64::max);
+        let end = rows.iter().map(|r| r.end_time).fold(0.0, f64::max);
         for row in rows {
-            let status = row.status.fields();
-            let message = SummaryMessage {
-                engine: row.engine.name().into(),
-                status: status.status.into(),
-                diverged_at: status.diverged_at.unwrap_or(f64::NAN),
-                diverged_signal: status.diverged_signal.unwrap_or_default(),
-                rms_error: row.rms_error,
-                final_error: row.final_error,
-                peak_torque: row.peak_torque,
-                rms_torque: row.rms_torque,
-                torque_variation: row.torque_variation,
-                max_state_difference: row.max_state_difference.unwrap_or(f64::NAN),
-                max_torque_difference: row.max_torque_difference.unwrap_or(f64::NAN),
-            };
             let channel = self.summary;
-            self.push(channel, end, &message);
-            let json = serde_json::to_value(row).expect("rows serialise");
-            let metadata = json
-                .as_object()
-                .expect("a row is an object")
-                .iter()
-                .map(|(k, v)| (k.clone(), v.to_string()))
-                .collect();
+            self.push(channel, end, &row.summary);
             self.log.metadata(
-                format!("summary {}/{}", self.run.name, row.engine),
-                metadata,
+                format!("summary {}/{}", self.run.name, row.summary.engine),
+                row.metadata,
             )?;
         }
         self.log.write(&mut self.batch)
     }
+}
+
+/// How one engine's part of a run ended, as its recording summarises it.
+#[derive(Clone, Debug)]
+pub struct Ending {
+    /// The `/<run>/summary` message.
+    pub summary: SummaryMessage,
+    /// The law as the layout labels it: "(28) passivity".
+    pub law: String,
+    /// Name of the stiffness set.
+    pub set: String,
+    /// K_i, N·m/rad.
+    pub stiffness: Vec<f64>,
+    /// Time and signal of the divergence, if the run diverged.
+    pub diverged: Option<(f64, String)>,
+    /// Time of the last sample, s.
+    pub end_time: f64,
+    /// The `summary <run>/<engine>` metadata record: the row's JSON, key by key.
+    pub metadata: BTreeMap<String, String>,
 }
 
 fn vec<const N: usize>(v: &nalgebra::SVector<f64, N>) -> Vec<f64> {

@@ -1,8 +1,14 @@
-//! Recordings of runs: CSV time series, and MCAP files that replay in Foxglove (plots of
-//! every signal, the engine differences, and both arms in 3D) with a layout made for each.
+//! Recordings of runs: the sample stream a run emits and the recorders that consume it
+//! ([`record`]), CSV time series, MCAP files that replay in Foxglove (plots of every
+//! signal, the engine differences, and both arms in 3D) with a layout made for each, and
+//! the Parquet/CSV tables of campaigns.
+//!
+//! It knows nothing of how runs are made: the runners of [`crate::experiment`] feed it
+//! samples, and a run's summary reaches a recording as a [`mcap::Ending`].
 
 pub mod csv;
 pub mod layout;
 pub mod mcap;
+pub mod record;
 pub mod scene;
 pub mod table;
