@@ -13,7 +13,7 @@
 //!                                   ▲                        │
 //!                                   └──── state (+ effects) ◀┘
 //!                                                            │
-//!              experiment::Recorder ◀── one sample per control period ──▶ metrics, CSV, MCAP
+//!             log::record::Recorder ◀── one sample per control period ──▶ metrics, CSV, MCAP
 //! ```
 //!
 //! ## Conventions
@@ -90,7 +90,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! A **recorder** ([`experiment::Recorder`]) receives one sample per control period of a
+//! A **recorder** ([`log::record::Recorder`]) receives one sample per control period of a
 //! run; the runners of [`experiment`] do the loop above for a [`experiment::Scenario`],
 //! and [`experiment::campaign`] runs many, writing CSV ([`log::csv`]) and MCAP
 //! ([`log::mcap`]). Here the metrics recorder measures the tracking:
@@ -126,6 +126,16 @@
 //! assert!(metrics.metrics().final_error < 1e-3); // (28) tracks: |q̃1(5 s)| < 1 mrad
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
+//!
+//! ## Layers
+//!
+//! The modules depend on one another in one direction: [`format`] ← [`log`] (the sample
+//! stream and its recorders, the files) ← [`experiment`] (scenarios, runners, the result
+//! [`experiment::Row`], campaigns) ← [`report`] (tables, figures) ← [`study`], [`cli`],
+//! with [`robot`], [`control`], [`engine`], [`reference`] and [`effects`] below them all.
+//! Every command makes its rows one way: a checked [`experiment::campaign::Request`] run
+//! by [`experiment::campaign::execute`]; the studies declare their runs as campaign
+//! matrices ([`experiment::matrix::Block`]).
 //!
 //! The command line itself is [`cli::main`], which a crate with laws of its own calls
 //! with its [`control::Registry`]; `external:CMD` runs a controller in another process

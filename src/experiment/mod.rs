@@ -1,6 +1,15 @@
 //! One run = one scenario (robot, reference, controller, engine, rates, duration)
 //! stepped by one runner, which emits a sample per control period to the recorders and
 //! reports how the run ended. A run that diverges is a result, not an error.
+//!
+//! From scenario to row there is one path, whatever the command: a [`campaign::Request`]
+//! (options checked together, each law fitted to the robot) run by
+//! [`campaign::execute`], which builds each [`Scenario`], runs it and makes one [`Row`]
+//! per engine stream. `flexjoint run` makes the request from its options; a campaign
+//! file ([`matrix`]) and the studies expand a matrix into [`matrix::RunSpec`]s, each
+//! turned into a request by [`matrix::Campaign::request`] (or, for the runs of one cell,
+//! [`matrix::Campaign::cell_request`]). The recorders and files are [`crate::log`]'s;
+//! this module uses them and they know nothing of it.
 
 pub mod campaign;
 pub mod matrix;
