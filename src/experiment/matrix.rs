@@ -830,39 +830,40 @@ fn parse_block(
             }
         }
     }
-    let effects = m
-        .effects
-        .unwrap_or_else(|| vec![EffectCell::Together(Vec::new())])
-        .into_iter()
-        .map(|cell| {
-            let specs = match cell {
-                EffectCell::One(s) if s == "none" => Vec::new(),
-                EffectCell::One(s) => vec![s],
-                EffectCell::Together(list) => list,
-            };
-            let effects = specs
-                .iter()
-                .map(|s| Effect::parse(s))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(|e| value_error(path, "matrix.effects", e.to_string()))?;
-            if let Some((_, e)) = effects
-                .iter()
-                .enumerate()
-                .find(|(i, e)| effects[..*i].iter().any(|o| o.name() == e.name()))
-            {
-                return Err(value_error(
-                    path,
-                    "matrix.effects",
-                    format!("an entry gives '{}' twice", e.name()),
-                ));
-            }
-            Ok(effects)
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let defaults = Block::new(Vec::new());
+    let effects = match m.effects {
+        None => defaults.effects,
+        Some(cells) => cells
+            .into_iter()
+            .map(|cell| {
+                let specs = match cell {
+                    EffectCell::One(s) if s == "none" => Vec::new(),
+                    EffectCell::One(s) => vec![s],
+                    EffectCell::Together(list) => list,
+                };
+                let effects = specs
+                    .iter()
+                    .map(|s| Effect::parse(s))
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|e| value_error(path, "matrix.effects", e.to_string()))?;
+                if let Some((_, e)) = effects
+                    .iter()
+                    .enumerate()
+                    .find(|(i, e)| effects[..*i].iter().any(|o| o.name() == e.name()))
+                {
+                    return Err(value_error(
+                        path,
+                        "matrix.effects",
+                        format!("an entry gives '{}' twice", e.name()),
+                    ));
+                }
+                Ok(effects)
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+    };
     distinct(path, "matrix.effects", &effects, |list| {
         list.iter().map(Effect::label).collect::<Vec<_>>().join(" ")
     })?;
-    let defaults = Block::new(Vec::new());
     let parameter_errors = m.parameter_error.unwrap_or(defaults.parameter_errors);
     distinct(path, "matrix.parameter_error", &parameter_errors, |e| {
         number(*e)

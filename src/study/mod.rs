@@ -137,7 +137,8 @@ impl Setup {
 
     /// The campaign `name` of `blocks` on the setup's robot and in its plane, on
     /// `engines`, its noise seeded by `seed`: what a study runs, as a campaign file would
-    /// declare it (each block's `models` and `planes` are the setup's).
+    /// declare it (each block's `models` and `planes` are the setup's). No file is read or
+    /// written: its `path`, which only messages show, is `<out>/<name>.toml`.
     pub fn campaign(
         &self,
         name: &str,
