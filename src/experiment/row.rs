@@ -144,7 +144,7 @@ impl Status {
     /// budget: …)" or "completed".
     pub fn describe(&self) -> String {
         match self {
-            Status::Completed => "completed".into(),
+            Status::Completed => self.name().into(),
             Status::Diverged { at, signal } => format!("diverged at {} s ({signal})", number(*at)),
             Status::Failed { at, cause } => format!("failed at {} s ({cause})", number(*at)),
             Status::Interrupted { at } => format!("interrupted at {} s", number(*at)),
