@@ -232,6 +232,9 @@ enum IntegratorArg {
     Dop853,
     /// Implicit Radau IIA of order 5, for the stiff loops of large stiffnesses.
     Radau5,
+    /// Radau IIA where the loop is stiff over the run (fastest rate × duration > 1e4),
+    /// Dormand–Prince elsewhere.
+    Auto,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -763,6 +766,7 @@ impl RunArgs {
                     method: match self.integrator {
                         IntegratorArg::Dop853 => Method::Dop853,
                         IntegratorArg::Radau5 => Method::Radau5,
+                        IntegratorArg::Auto => Method::Auto,
                     },
                     rtol: self.rtol,
                     atol: self.atol,

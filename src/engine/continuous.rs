@@ -23,6 +23,7 @@ use differential_equations::prelude::{ExplicitRungeKutta, ImplicitRungeKutta};
 use differential_equations::solout::Solout;
 use differential_equations::solution::Solution;
 use differential_equations::traits::State as OdeState;
+use nalgebra::DMatrix;
 
 use crate::control::Controller;
 use crate::reference::Reference;
@@ -36,10 +37,21 @@ pub enum Method {
     Dop853,
     /// Radau IIA of order 5, implicit: for stiff loops (large K).
     Radau5,
+    /// Chosen per run by [`Integrator::choice`]: Radau IIA where the loop is stiff over
+    /// the horizon, Dormand–Prince elsewhere.
+    Auto,
 }
 
-/// The largest y (4n + controller state + 1) the Radau method takes.
-pub const RADAU_CAPACITY: usize = 32;
+/// The largest y (4n + controller state + 1) the Radau method takes: the crate's Radau
+/// works on fixed-size arrays (see the module notes), padded to 16, 32, 64 or 128.
+pub const RADAU_CAPACITY: usize = 128;
+
+/// Above this stiffness index ρ·T (the loop's fastest rate at the start times the
+/// horizon) [`Method::Auto`] integrates with Radau IIA. Dormand–Prince takes about
+/// ρ·T / 0.7 steps of 12 evaluations; below 1e4 (≈ 14 000 steps) it is as fast as Radau
+/// on these loops and free of numerical damping, above it Radau is faster (measured in
+/// docs/model.md, "Integrators").
+pub const STIFFNESS_INDEX_LIMIT: f64 = 1e4;
 
 /// Settings of the adaptive integration.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -64,6 +76,22 @@ impl Default for Integrator {
             atol: 1e-11,
             max_steps: 10_000_000,
             h_max: f64::INFINITY,
+        }
+    }
+}
+
+impl Integrator {
+    /// The method a run of state length `len` takes over `horizon` seconds when its loop's
+    /// fastest rate at the start is `rho` (1/s): [`Method::Auto`] resolves to Radau IIA if
+    /// the stiffness index ρ·T exceeds [`STIFFNESS_INDEX_LIMIT`] and the state fits
+    /// [`RADAU_CAPACITY`], to Dormand–Prince otherwise; an explicit choice stays.
+    pub fn choice(&self, rho: f64, horizon: f64, len: usize) -> Method {
+        match self.method {
+            Method::Auto if rho * horizon > STIFFNESS_INDEX_LIMIT && len <= RADAU_CAPACITY => {
+                Method::Radau5
+            }
+            Method::Auto => Method::Dop853,
+            explicit => explicit,
         }
     }
 }
@@ -118,6 +146,29 @@ impl<const N: usize> ClosedLoop<'_, N> {
     }
 }
 
+impl<const N: usize> ClosedLoop<'_, N> {
+    /// ∂ẏ/∂y over the entries in use, by central differences (steps 1e-6·max(|y_i|, 1):
+    /// the loop's K-sized terms make smaller steps noisier).
+    fn jacobian(&self, t: f64, y: &[f64]) -> DMatrix<f64> {
+        let len = self.len;
+        let (mut plus, mut minus) = (vec![0.0; len], vec![0.0; len]);
+        let mut shifted = y[..len].to_vec();
+        let mut jacobian = DMatrix::<f64>::zeros(len, len);
+        for col in 0..len {
+            let h = 1e-6 * y[col].abs().max(1.0);
+            shifted[col] = y[col] + h;
+            self.rhs(t, &shifted, &mut plus);
+            shifted[col] = y[col] - h;
+            self.rhs(t, &shifted, &mut minus);
+            shifted[col] = y[col];
+            for row in 0..len {
+                jacobian[(row, col)] = (plus[row] - minus[row]) / (2.0 * h);
+            }
+        }
+        jacobian
+    }
+}
+
 impl<const N: usize, Y> ODE<f64, Y> for ClosedLoop<'_, N>
 where
     Y: OdeState<f64> + AsRef<[f64]> + AsMut<[f64]>,
@@ -126,20 +177,12 @@ where
         self.rhs(t, &y.as_ref()[..self.len], &mut dy.as_mut()[..self.len]);
     }
 
-    /// Forward differences over the entries in use; the padding has a zero Jacobian.
+    /// The entries in use; the padding has a zero Jacobian.
     fn jacobian(&self, t: f64, y: &Y, j: &mut Matrix<f64>) {
-        let y = &y.as_ref()[..self.len];
-        let mut f0 = vec![0.0; self.len];
-        let mut f1 = vec![0.0; self.len];
-        let mut perturbed = y.to_vec();
-        self.rhs(t, y, &mut f0);
+        let jacobian = ClosedLoop::jacobian(self, t, y.as_ref());
         for col in 0..self.len {
-            let h = f64::EPSILON.sqrt() * y[col].abs().max(1.0);
-            perturbed[col] = y[col] + h;
-            self.rhs(t, &perturbed, &mut f1);
-            perturbed[col] = y[col];
             for row in 0..self.len {
-                j[(row, col)] = (f1[row] - f0[row]) / h;
+                j[(row, col)] = jacobian[(row, col)];
             }
         }
     }
@@ -239,18 +282,23 @@ pub fn integrate<const N: usize>(
     };
     let tf = steps as f64 * period;
     let i = integrator;
-    let result = match i.method {
-        Method::Radau5 if len <= RADAU_CAPACITY => {
-            let mut y = [0.0; RADAU_CAPACITY];
-            y[..len].copy_from_slice(&y0);
-            let mut method = ImplicitRungeKutta::radau5()
-                .rtol(i.rtol)
-                .atol(i.atol)
-                .max_steps(i.max_steps)
-                .h_max(i.h_max);
-            solve(&mut method, &system, tf, &y, &mut grid)
-        }
-        // Radau with a larger state would need a larger array: Dormand–Prince instead.
+    let method = match i.method {
+        Method::Auto => i.choice(system.spectral_radius(0.0, &y0), tf, len),
+        explicit => explicit,
+    };
+    let result = match method {
+        Method::Radau5 => match len {
+            ..=16 => radau::<16, N>(i, &system, tf, &y0, &mut grid),
+            ..=32 => radau::<32, N>(i, &system, tf, &y0, &mut grid),
+            ..=64 => radau::<64, N>(i, &system, tf, &y0, &mut grid),
+            ..=RADAU_CAPACITY => radau::<RADAU_CAPACITY, N>(i, &system, tf, &y0, &mut grid),
+            _ => Err(Failure::Method {
+                time: 0.0,
+                message: format!(
+                    "integrator: radau5 takes at most {RADAU_CAPACITY} state entries, this loop has {len}"
+                ),
+            }),
+        },
         _ => {
             let mut method = ExplicitRungeKutta::dop853()
                 .rtol(i.rtol)
@@ -266,6 +314,57 @@ pub fn integrate<const N: usize>(
         (Ok(()), None) => Ending::Stopped,
         (Err(Failure::Budget(time)), None) => Ending::Budget { time },
         (Err(Failure::Method { time, message }), None) => Ending::Failed { time, message },
+    }
+}
+
+/// Radau IIA on y padded to an array of `C` entries. Three defects of the crate's Radau5
+/// (0.7.0) are worked around here:
+/// - its first Newton iterate is `Y::zeros()`, empty for a `Vec`: hence the array;
+/// - it applies Hairer's tolerance transformation rtol ← 0.1·rtol^(2/3) once per state
+///   entry to a scalar tolerance, so that any requested rtol ends near 1e-3: hence
+///   per-entry tolerances;
+/// - where the step ratio falls in (1, 1.2) it keeps the LU factors of I/h − J for the
+///   next step, but a rejection of that step changes h without refactoring, so that the
+///   Newton iteration solves with the wrong h, fails, halves h and fails again down to
+///   "step size underflow" (it ended (25) at 0.25 s and (28) at k = 1e5 at 1.2 s): hence
+///   [`quantized`] steps, whose ratios are never in that window, so that it refactors
+///   after every change of h.
+///
+/// Its error norm averages over all `C` entries; the tolerances of the `len` in use are
+/// scaled by (len/C)^(3/4) so that the padding does not loosen them.
+fn radau<const C: usize, const N: usize>(
+    i: &Integrator,
+    system: &ClosedLoop<'_, N>,
+    tf: f64,
+    y0: &[f64],
+    grid: &mut Grid,
+) -> Result<(), Failure> {
+    let len = y0.len();
+    let mut y = [0.0; C];
+    y[..len].copy_from_slice(y0);
+    let scale = (len as f64 / C as f64).powf(0.75);
+    let per_entry = |value: f64| -> Vec<f64> {
+        (0..C)
+            .map(|k| if k < len { value * scale } else { 1.0 })
+            .collect()
+    };
+    let mut method = ImplicitRungeKutta::radau5()
+        .rtol(per_entry(i.rtol))
+        .atol(per_entry(i.atol))
+        .max_steps(i.max_steps)
+        .h_max(i.h_max)
+        .filter(quantized);
+    solve(&mut method, system, tf, &y, grid)
+}
+
+/// The largest power of 1.25 not above h (h > 0): two such steps are equal or differ by
+/// a factor of at least 1.25, outside the crate's (1, 1.2) window of kept factors.
+fn quantized(h: f64) -> f64 {
+    const RATIO: f64 = 1.25;
+    if h > 0.0 && h.is_finite() {
+        RATIO.powi((h.ln() / RATIO.ln()).floor() as i32)
+    } else {
+        h
     }
 }
 
@@ -304,6 +403,17 @@ enum Failure {
     Method { time: f64, message: String },
 }
 
+impl<const N: usize> ClosedLoop<'_, N> {
+    /// The spectral radius of [`ClosedLoop::jacobian`] at (t, y), 1/s.
+    fn spectral_radius(&self, t: f64, y: &[f64]) -> f64 {
+        self.jacobian(t, y)
+            .complex_eigenvalues()
+            .iter()
+            .map(|l| l.norm())
+            .fold(0.0, f64::max)
+    }
+}
+
 /// The spectral radius of ∂ẏ/∂y of the closed loop at time `t`, state `x` and controller
 /// state `z`: the fastest rate the loop has there, 1/s (central differences, eigenvalues
 /// of the dense Jacobian). An explicit method's step is bounded by about 3.3 over it.
@@ -325,22 +435,5 @@ pub fn spectral_radius<const N: usize>(
     let mut y = vec![0.0; len];
     x.write_to(&mut y);
     y[4 * N..4 * N + z.len()].copy_from_slice(z);
-    let (mut plus, mut minus) = (vec![0.0; len], vec![0.0; len]);
-    let mut jacobian = nalgebra::DMatrix::<f64>::zeros(len, len);
-    for col in 0..len {
-        let h = 1e-6 * y[col].abs().max(1.0);
-        let mut shifted = y.clone();
-        shifted[col] += h;
-        system.rhs(t, &shifted, &mut plus);
-        shifted[col] -= 2.0 * h;
-        system.rhs(t, &shifted, &mut minus);
-        for row in 0..len {
-            jacobian[(row, col)] = (plus[row] - minus[row]) / (2.0 * h);
-        }
-    }
-    jacobian
-        .complex_eigenvalues()
-        .iter()
-        .map(|l| l.norm())
-        .fold(0.0, f64::max)
+    system.spectral_radius(t, &y)
 }
