@@ -78,7 +78,8 @@ struct PaperArgs {
     /// Largest k of the sweep.
     #[arg(long, default_value_t = study::continuity::Options::default().k_max)]
     k_max: f64,
-    /// Integrator steps per run of the sweep; a stiff run's horizon ends where they run out.
+    /// Integrator steps per run of the sweep: a run expected to need more over the full
+    /// horizon is cut to its first fast transient.
     #[arg(long, default_value_t = study::continuity::Options::default().step_budget)]
     step_budget: usize,
     /// Write no MCAP recording.

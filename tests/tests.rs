@@ -6,6 +6,7 @@ mod adaptive;
 mod cli;
 mod convergence;
 mod defects;
+mod integrators;
 mod jets;
 mod kernels;
 mod model;

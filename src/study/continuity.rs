@@ -3,14 +3,15 @@
 //! Slotine–Li law as K → ∞.
 //!
 //! The loops stiffen with k: the spectral radius ρ of the closed-loop Jacobian grows
-//! like k for (25) and like √k for (26), (27), (28) (spring modes), and Dormand–Prince,
-//! which keeps its accuracy on them, needs steps of about 0.7/ρ (more where the K-sized
-//! terms' rounding noise reaches the error estimate). Each run therefore gets a step
-//! budget, and its horizon ends where the budget runs out (at most 10 s); the output
-//! lists every horizon. Peaks are reached in the first fast transient, which every
-//! horizon covers; variations and high-frequency energies are reported per second of
-//! horizon. (Radau IIA would take longer steps, but it damps the unresolved fast modes
-//! that these measures are about, and fails on (25): see `engine::continuous`.)
+//! like k for (25) and like √k for (26), (27), (28) (spring modes). Each run integrates
+//! with the method [`Integrator::choice`] picks from its stiffness index ρ·T (Radau IIA
+//! above 1e4, Dormand–Prince below), over the full horizon (10 s) when the explicit
+//! estimate of its step count, ρ·T/0.7, fits the step budget; a run that does not fit
+//! (only (25), for k ≥ 100: its nearly undamped mode at ρ ∝ k would need ~1e9 steps at
+//! k = 1e5) is cut to the first [`TRANSIENT_STEPS`] steps' worth of time, which covers
+//! its first fast transient. The output lists every horizon and method. Peaks are
+//! reached in the first fast transient; variations and high-frequency energies are
+//! reported per second of horizon.
 //!
 //! ‖u₂₈ − u_SL‖ compares (28) on the flexible plant with Slotine–Li (Λ = Λ1, B = B1 + B2,
 //! inertia D + J) on the rigid plant, on the same grid, from two starts: the paper's,
@@ -23,6 +24,7 @@ use nalgebra::{DMatrix, DVector, SVector};
 
 use super::{Setup, StudyError, log_slope, paper_order, write};
 use crate::control::{Controller, ControllerKind};
+use crate::engine::continuous::{Integrator, Method};
 use crate::experiment::{
     self, ForDof, Mode, Recorder, Scenario, Timing, Trace, dispatch, fastest_rate,
 };
@@ -40,9 +42,12 @@ pub struct Options {
     pub points: usize,
     /// Largest stiffness factor. Default 1e5.
     pub k_max: f64,
-    /// Most integrator steps per run: where a run uses them up, its horizon ends.
-    /// Default 2000.
+    /// Most integrator steps per run. A run whose explicit estimate ρ·T/0.7 over the
+    /// full horizon exceeds it is cut to [`TRANSIENT_STEPS`] steps' worth; where a run
+    /// uses its steps up, its horizon ends there. Default 4·10⁶.
     pub step_budget: usize,
+    /// The method: [`Method::Auto`] (default) chooses per run.
+    pub method: Method,
     /// Longest horizon, s. Default 10 (the paper's runs).
     pub max_horizon: f64,
     /// Samples on the output grid of a run whose expected horizon is short (the grid is
@@ -57,7 +62,8 @@ impl Default for Options {
         Options {
             points: 31,
             k_max: 1e5,
-            step_budget: 2000,
+            step_budget: 4_000_000,
+            method: Method::Auto,
             max_horizon: 10.0,
             samples: 4000,
             fit_from: 100.0,
@@ -66,8 +72,19 @@ impl Default for Options {
 }
 
 /// Steps per unit of 1/ρ that Dormand–Prince takes on these loops (measured: 0.67 for
-/// (25) at K₀, 0.82 for (28) at 316 K₀), to size the output grid.
+/// (25) at K₀, 0.82 for (28) at 316 K₀), to size the horizons.
 const STEP_PER_FASTEST_TIME: f64 = 0.7;
+
+/// Tolerances of the sweep's runs. Looser than the paper campaign's 1e-9: on (28) at
+/// k = 1e4 over 10 s, Σ|Δu| and the high-frequency energy move by 3e-6 and 9e-6 relative
+/// between Dormand–Prince at 1e-9 and Radau at 1e-7, and Radau takes 0.75 s instead of
+/// 1.99 s.
+const SWEEP_RTOL: f64 = 1e-7;
+const SWEEP_ATOL: f64 = 1e-9;
+
+/// The steps a run that cannot cover the full horizon within the budget is given: its
+/// horizon is what they cover, the first fast transient.
+pub const TRANSIENT_STEPS: usize = 2000;
 
 impl Options {
     /// The stiffness factors k.
@@ -78,13 +95,23 @@ impl Options {
             .collect()
     }
 
-    /// Expected horizon and output rate for a loop whose fastest rate is `rho`.
-    fn timing(&self, rho: f64) -> (f64, f64) {
-        let horizon = self
-            .max_horizon
-            .min(self.step_budget as f64 * STEP_PER_FASTEST_TIME / rho);
+    /// Expected horizon, output rate and step budget for a loop whose fastest rate is
+    /// `rho`: the full horizon if ρ·T/0.7 steps fit [`Options::step_budget`], else
+    /// what [`TRANSIENT_STEPS`] cover.
+    fn timing(&self, rho: f64) -> (f64, f64, usize) {
+        let full = self.max_horizon * rho / STEP_PER_FASTEST_TIME <= self.step_budget as f64;
+        let (horizon, steps) = if full {
+            (self.max_horizon, self.step_budget)
+        } else {
+            let steps = TRANSIENT_STEPS.min(self.step_budget);
+            (
+                self.max_horizon
+                    .min(steps as f64 * STEP_PER_FASTEST_TIME / rho),
+                steps,
+            )
+        };
         let rate = 1000.0f64.max(self.samples as f64 / horizon);
-        (horizon, rate)
+        (horizon, rate, steps)
     }
 }
 
@@ -113,6 +140,8 @@ pub struct Point {
     pub horizon: f64,
     /// Whether the step budget ended the run.
     pub budget_used: bool,
+    /// The method that integrated it.
+    pub method: Method,
     /// The run's row (its measures and status).
     pub row: Row,
     /// max over the run of ‖u − u_SL‖∞ against Slotine–Li on the same grid, N·m ((28) only).
@@ -164,6 +193,7 @@ struct Item {
     rho: f64,
     horizon: f64,
     rate: f64,
+    steps: usize,
     keep: bool,
 }
 
@@ -227,7 +257,7 @@ impl Sweep<'_> {
         for k in self.options.factors() {
             for controller in paper_order() {
                 let rho = fastest_rate(&self.scenario::<N>(controller, k)?);
-                let (horizon, rate) = self.options.timing(rho);
+                let (horizon, rate, steps) = self.options.timing(rho);
                 let item = Item {
                     k,
                     controller,
@@ -235,6 +265,7 @@ impl Sweep<'_> {
                     rho,
                     horizon,
                     rate,
+                    steps,
                     keep: false,
                 };
                 if controller == ControllerKind::Passivity {
@@ -260,17 +291,40 @@ impl Sweep<'_> {
         Ok(items)
     }
 
-    fn run_item<const N: usize>(&self, item: &Item) -> Result<(Row, Option<Trace>), StudyError> {
+    /// The integrator of a run.
+    fn integrator(&self, item: &Item) -> Integrator {
+        let mut integrator = Integrator {
+            method: self.options.method,
+            max_steps: item.steps,
+            rtol: SWEEP_RTOL,
+            atol: SWEEP_ATOL,
+            ..Integrator::default()
+        };
+        if item.start == Start::SlowManifold || item.controller.is_rigid() {
+            // ‖u₂₈ − u_SL‖ from the slow manifold falls to 1e-9 N·m at the largest k:
+            // below the default tolerances' noise.
+            integrator.rtol = 1e-11;
+            integrator.atol = 1e-13;
+        }
+        integrator
+    }
+
+    fn run_item<const N: usize>(
+        &self,
+        item: &Item,
+    ) -> Result<(Row, Option<Trace>, Method), StudyError> {
         let mut scenario = self.scenario::<N>(item.controller, item.k)?;
         scenario.duration = item.horizon;
         scenario.timing.rate = item.rate;
-        scenario.timing.integrator.max_steps = self.options.step_budget;
-        if item.keep {
-            // ‖u₂₈ − u_SL‖ falls to 1e-9 N·m at the largest k: below the default
-            // tolerances' noise.
-            scenario.timing.integrator.rtol = 1e-11;
-            scenario.timing.integrator.atol = 1e-13;
-        }
+        scenario.timing.integrator = self.integrator(item);
+        let state_len = scenario
+            .controller
+            .build(&scenario.model, &scenario.gains)
+            .state_len();
+        let method = scenario
+            .timing
+            .integrator
+            .choice(item.rho, item.horizon, 4 * N + state_len + 1);
         if item.start == Start::SlowManifold {
             scenario.start = slow_manifold_start(&scenario);
         }
@@ -290,7 +344,7 @@ impl Sweep<'_> {
             item.horizon,
             outcome,
         );
-        Ok((row, item.keep.then_some(trace)))
+        Ok((row, item.keep.then_some(trace), method))
     }
 }
 
@@ -302,20 +356,20 @@ impl ForDof for Sweep<'_> {
         let results = self
             .setup
             .parallel("continuity", &items, |item| self.run_item::<N>(item));
-        let mut done: Vec<(Item, Row, Option<Trace>)> = Vec::with_capacity(items.len());
+        let mut done: Vec<(Item, Row, Option<Trace>, Method)> = Vec::with_capacity(items.len());
         for (item, result) in items.into_iter().zip(results) {
-            let (row, trace) = result?;
-            done.push((item, row, trace));
+            let (row, trace, method) = result?;
+            done.push((item, row, trace, method));
         }
         let rigid: Vec<(f64, Trace)> = done
             .iter()
-            .filter(|(i, _, _)| i.controller.is_rigid())
-            .filter_map(|(i, _, t)| t.clone().map(|t| (i.k, t)))
+            .filter(|(i, ..)| i.controller.is_rigid())
+            .filter_map(|(i, _, t, _)| t.clone().map(|t| (i.k, t)))
             .collect();
         let points = done
             .into_iter()
-            .filter(|(i, _, _)| !i.controller.is_rigid())
-            .map(|(item, row, trace)| {
+            .filter(|(i, ..)| !i.controller.is_rigid())
+            .map(|(item, row, trace, method)| {
                 let baseline = rigid.iter().find(|(k, _)| *k == item.k).map(|(_, t)| t);
                 let gap_to_rigid = trace.zip(baseline).map(|(t, b)| max_gap(&t, b));
                 // A run the step budget ended is unfinished: its horizon is where it got to.
@@ -331,6 +385,7 @@ impl ForDof for Sweep<'_> {
                     fastest_rate: item.rho,
                     horizon,
                     budget_used,
+                    method,
                     row,
                     gap_to_rigid,
                 }
@@ -519,6 +574,7 @@ impl Continuity {
             "K",
             "fastest rate (1/s)",
             "horizon (s)",
+            "method",
             "status",
             "peak |u| (N·m)",
             "Σ|Δu|/T (N·m/s)",
@@ -540,6 +596,7 @@ impl Continuity {
                 .replace('"', ""),
                 sci(p.fastest_rate),
                 sci(p.horizon),
+                format!("{:?}", p.method).to_lowercase(),
                 p.row.status.into(),
                 sci(p.row.peak_torque),
                 sci(p.variation_rate()),
@@ -585,11 +642,13 @@ impl Continuity {
         let text = format!(
             "# Continuity in K (Section 4.1)\n\n\
              K = k·K₀, K₀ = {base} = {base_k:?} N·m/rad, {points} values of k from 1 to {k_max}; continuous time, \
-             Dormand–Prince 8(5,3) (rtol 1e-9, atol 1e-11; 1e-11 and 1e-13 for the runs compared with Slotine–Li).\n\n\
+             rtol 1e-7, atol 1e-9 (1e-11 and 1e-13 for Slotine–Li and the slow-manifold start); per run, Radau IIA \
+             (radau5) where the stiffness index ρ·T exceeds 1e4, Dormand–Prince 8(5,3) (dop853) elsewhere (ρ below is \
+             the spectral radius of the closed-loop Jacobian at the start, the loop's fastest rate).\n\n\
              ## Horizons\n\n\
-             Each run may take {budget} steps of the integrator; its horizon T ends where they run out, at most \
-             {max_horizon} s (ρ below is the spectral radius of the closed-loop Jacobian at the start, the loop's fastest \
-             rate). Horizons shortened:\n\n{shortened}\n\n\
+             Every run covers {max_horizon} s if Dormand–Prince's estimate ρ·T/0.7 of its steps fits the budget of \
+             {budget} steps; a run that does not fit is cut to what {transient} steps cover. Horizons shortened:\n\n\
+             {shortened}\n\n\
              Peaks are reached within the first fast transient, which every horizon covers; variations and \
              high-frequency energies (u through a 2nd-order Butterworth high-pass at 5 Hz) are per second of horizon. \
              Below a horizon of about 0.2 s the high-pass measures the deviation of u from its start.\n\n\
@@ -602,6 +661,7 @@ impl Continuity {
             points = self.options.points,
             k_max = sci(self.options.k_max),
             budget = self.options.step_budget,
+            transient = TRANSIENT_STEPS,
             max_horizon = self.options.max_horizon,
             shortened = if shortened.is_empty() {
                 "- none".to_string()
@@ -705,7 +765,7 @@ impl Continuity {
                 Some(SeriesLabelPosition::UpperRight),
             ),
             panel(
-                "(f) horizon simulated (step budget)",
+                "(f) horizon simulated",
                 "T (s)",
                 series(&|p| Some(p.horizon), &paper),
                 None,

@@ -1,0 +1,104 @@
+//! The two adaptive methods of continuous mode: where both complete they give the same
+//! trajectory, and the per-run choice between them follows the stiffness index ρ·T.
+
+use flexjoint::control::ControllerKind;
+use flexjoint::engine::continuous::{Integrator, Method, RADAU_CAPACITY, STIFFNESS_INDEX_LIMIT};
+use flexjoint::experiment::Scenario;
+use flexjoint::robot::{FlexibleJointRobot, Plane};
+
+use crate::util::{FLEXIBLE, SET_B, arm2, continuous, trajectory};
+
+/// max over the samples of |y_a − y_b|∞ / max |y_b|∞, plant state and controller state.
+fn trajectory_gap<const N: usize>(scenario: &Scenario<N>, a: Method, b: Method) -> f64 {
+    let run = |method: Method| {
+        let mut s = scenario.clone();
+        s.timing.integrator.method = method;
+        trajectory(&s)
+    };
+    let (ya, yb) = (run(a), run(b));
+    assert_eq!(ya.len(), yb.len(), "both complete the horizon");
+    let flat = |k: &crate::util::Kept<N>| {
+        let mut v = vec![0.0; 4 * N];
+        k.state.write_to(&mut v);
+        v.extend(&k.z);
+        v
+    };
+    let scale = yb
+        .iter()
+        .flat_map(|k| flat(k))
+        .fold(0.0, |m: f64, v| m.max(v.abs()));
+    ya.iter()
+        .zip(&yb)
+        .flat_map(|(p, q)| {
+            flat(p)
+                .into_iter()
+                .zip(flat(q))
+                .map(|(x, y)| (x - y).abs())
+                .collect::<Vec<_>>()
+        })
+        .fold(0.0, f64::max)
+        / scale
+}
+
+fn stiff(k: f64) -> (FlexibleJointRobot<2>, flexjoint::control::Gains<2>) {
+    arm2(&[SET_B[0] * k, SET_B[1] * k], Plane::Horizontal)
+}
+
+/// Dormand–Prince and Radau IIA agree to 1e-6 (relative to the largest entry) on every
+/// flexible law, the adaptive one (45 entries, Radau's 64-entry padding) included, at
+/// K = diag(400, 450) over 2 s, and on all but (25) at 100 times that over 0.5 s, at
+/// rtol 1e-11. Before
+/// Radau got per-entry tolerances its requested rtol ended near 1e-3 and the gap was
+/// ~1e-4.
+#[test]
+fn explicit_and_implicit_methods_agree_where_both_complete() {
+    for (k, duration) in [(1.0, 2.0), (100.0, 0.5)] {
+        let (robot, gains) = stiff(k);
+        let laws: Vec<ControllerKind> = match k {
+            1.0 => FLEXIBLE
+                .into_iter()
+                .chain([ControllerKind::AdaptiveBackstepping])
+                .collect(),
+            // (25) at 100 K₀ has a nearly undamped mode at ~6e5 1/s: too long a test.
+            _ => FLEXIBLE
+                .into_iter()
+                .filter(|c| *c != ControllerKind::Backstepping)
+                .collect(),
+        };
+        for law in laws {
+            let scenario = continuous(&robot, &gains, law, duration, 1000.0);
+            let gap = trajectory_gap(&scenario, Method::Radau5, Method::Dop853);
+            assert!(
+                gap <= 1e-6,
+                "{} at k = {k}: Radau and Dormand–Prince differ by {gap:e}",
+                law.equation()
+            );
+        }
+    }
+}
+
+/// The choice: Radau above the stiffness index limit (and within its capacity),
+/// Dormand–Prince below it; an explicit method stays whatever the loop.
+#[test]
+fn the_method_is_chosen_by_the_stiffness_index() {
+    let auto = Integrator {
+        method: Method::Auto,
+        ..Integrator::default()
+    };
+    let rho = 1e3;
+    let limit = STIFFNESS_INDEX_LIMIT / rho;
+    assert_eq!(auto.choice(rho, 0.5 * limit, 9), Method::Dop853);
+    assert_eq!(auto.choice(rho, 2.0 * limit, 9), Method::Radau5);
+    assert_eq!(
+        auto.choice(rho, 2.0 * limit, RADAU_CAPACITY + 1),
+        Method::Dop853
+    );
+    for explicit in [Method::Dop853, Method::Radau5] {
+        let fixed = Integrator {
+            method: explicit,
+            ..Integrator::default()
+        };
+        assert_eq!(fixed.choice(rho, 2.0 * limit, 9), explicit);
+        assert_eq!(fixed.choice(rho, 0.5 * limit, 9), explicit);
+    }
+}
