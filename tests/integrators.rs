@@ -1,10 +1,15 @@
 //! The two adaptive methods of continuous mode: where both complete they give the same
 //! trajectory, and the per-run choice between them follows the stiffness index ρ·T.
 
-use flexjoint::control::ControllerKind;
-use flexjoint::engine::continuous::{Integrator, Method, RADAU_CAPACITY, STIFFNESS_INDEX_LIMIT};
+use nalgebra::SVector;
+
+use flexjoint::control::{Controller, ControllerKind, Output, Signals};
+use flexjoint::engine::continuous::{
+    Ending, Integrator, Method, RADAU_CAPACITY, STIFFNESS_INDEX_LIMIT, integrate,
+};
 use flexjoint::experiment::Scenario;
-use flexjoint::robot::{FlexibleJointRobot, Plane};
+use flexjoint::reference::{Jet, Reference};
+use flexjoint::robot::{FlexibleJointRobot, Plane, Plant, State};
 
 use crate::util::{FLEXIBLE, SET_B, arm2, continuous, trajectory};
 
@@ -101,4 +106,79 @@ fn the_method_is_chosen_by_the_stiffness_index() {
         assert_eq!(fixed.choice(rho, 2.0 * limit, 9), explicit);
         assert_eq!(fixed.choice(rho, 0.5 * limit, 9), explicit);
     }
+}
+
+/// No torque: the plant alone, whose energy H is constant.
+struct Free;
+
+impl<const N: usize> Controller<N> for Free {
+    fn control(&self, _: &Jet<N>, _: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+        let zero = SVector::zeros();
+        Output {
+            u: zero,
+            signals: Signals {
+                q1_error: zero,
+                s1: zero,
+                u_r: zero,
+                q2d: None,
+                s2: None,
+                e2: None,
+                lyapunov: 0.0,
+                lyapunov_rate: 0.0,
+            },
+        }
+    }
+}
+
+/// H(T)/H(0) − 1 of the free arm at K = k·diag(400, 450) over `duration` s from the
+/// links at rest and the motors deflected by 0.01 rad: the fast elastic mode alone
+/// carries almost all of H, undamped.
+fn energy_change(k: f64, method: Method, rtol: f64, duration: f64) -> f64 {
+    let (robot, _) = stiff(k);
+    let mut start = State::<2>::read_from(&[0.0; 8]);
+    start.q1 = SVector::from([0.3, -0.2]);
+    start.q2 = start.q1 + SVector::from([0.01, -0.01]);
+    let h0 = robot.energy(&start);
+    let mut last = h0;
+    let mut on_sample = |_: f64, y: &[f64]| {
+        last = robot.energy(&State::read_from(y));
+        true
+    };
+    let integrator = Integrator {
+        method,
+        rtol,
+        atol: rtol * 1e-2,
+        ..Integrator::default()
+    };
+    let ending = integrate(
+        &robot,
+        &Free,
+        &Reference::paper(),
+        &start,
+        &[],
+        duration / 10.0,
+        10,
+        &integrator,
+        &mut on_sample,
+        &|| false,
+    );
+    assert_eq!(ending, Ending::Completed);
+    last / h0 - 1.0
+}
+
+/// Radau IIA's numerical damping of an undamped fast mode. The free arm at
+/// K = 1e4·K₀ keeps its energy in truth; over 1 s (≈ 1600 periods of its fast mode)
+/// Dormand–Prince at rtol 1e-9 changes it by −1.5e-6, Radau by −7.7e-6 at rtol 1e-9,
+/// −3.3e-4 at 1e-7 and −1.3e-2 at 1e-5: the L-stable method damps the oscillation it
+/// steps over, the error control keeps that proportional to the tolerance. Checked here
+/// over 0.2 s at rtol 1e-7 (the continuity sweep's tolerance).
+#[test]
+fn radau_damps_an_undamped_fast_mode_by_a_tolerance_sized_amount() {
+    let explicit = energy_change(1e4, Method::Dop853, 1e-9, 0.2);
+    let implicit = energy_change(1e4, Method::Radau5, 1e-7, 0.2);
+    assert!(explicit.abs() < 2e-6, "Dormand–Prince: {explicit:e}");
+    assert!(
+        (-1e-3..-1e-5).contains(&implicit),
+        "Radau at rtol 1e-7: H(T)/H(0) − 1 = {implicit:e}"
+    );
 }

@@ -20,10 +20,12 @@ use crate::util::study_setup;
 static CAMPAIGN: LazyLock<Vec<Row>> =
     LazyLock::new(|| paper::run(&study_setup("paper-campaign"), false).expect("the campaign runs"));
 
-/// The continuity sweep at 7 points (k = 1 … 1e5, fits over k ≥ 100: 4 points).
+/// The continuity sweep at 7 points (k = 1 … 1e5, fits over k ≥ 100: 4 points), over
+/// 0.5 s (the peaks and the largest gaps to Slotine–Li are in the first transient).
 static SWEEP: LazyLock<continuity::Continuity> = LazyLock::new(|| {
     let options = continuity::Options {
         points: 7,
+        max_horizon: 0.5,
         ..Default::default()
     };
     continuity::run(&study_setup("paper-sweep"), None, &options).expect("the sweep runs")
@@ -187,6 +189,7 @@ fn results_are_identical_whatever_the_thread_count() {
             request.traces = true;
             let sweep = continuity::Options {
                 points: 3,
+                max_horizon: 0.5,
                 ..Default::default()
             };
             (
@@ -209,4 +212,29 @@ fn results_are_identical_whatever_the_thread_count() {
             .collect()
     };
     assert_eq!(key(&sweep1), key(&sweep2));
+}
+
+/// Issue 16: every law but (25) covers the sweep's whole horizon at every k, Radau IIA
+/// integrating the stiff runs (k ≥ 100 for every law but (24)), and (25), whose fast mode
+/// would need ~1e9 steps at k = 1e5, is cut to its first transient from k = 100 on.
+#[test]
+fn every_law_but_25_covers_the_whole_horizon_of_the_sweep() {
+    for p in &SWEEP.points {
+        let label = format!("{} {:?} at k = {:e}", p.controller.equation(), p.start, p.k);
+        if p.controller == ControllerKind::Backstepping {
+            if p.k >= 100.0 {
+                assert!(p.horizon < SWEEP.options.max_horizon, "{label}");
+            }
+            continue;
+        }
+        assert_eq!(p.row.status, "completed", "{label}");
+        assert_eq!(p.horizon, SWEEP.options.max_horizon, "{label}");
+        if p.k >= 100.0 && p.controller != ControllerKind::Decoupling {
+            assert_eq!(
+                p.method,
+                flexjoint::engine::continuous::Method::Radau5,
+                "{label}"
+            );
+        }
+    }
 }

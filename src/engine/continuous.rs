@@ -7,13 +7,15 @@
 //! the stated derivative holds along the trajectory (zero up to integration accuracy on
 //! the nominal model).
 //!
-//! Two methods: Dormand–Prince 8(5,3) (explicit, 7th-order dense output) for most runs,
-//! and Radau IIA of order 5 (implicit, L-stable) for the stiff loops of large
-//! stiffnesses, where an explicit method's step is bounded by the fastest mode even once
-//! that mode has decayed. The crate's Radau handles fixed-size states only (its resets
-//! use `Y::zeros()`, empty for a `Vec`), so y is then padded into an array of a
-//! capacity [`RADAU_CAPACITY`]; the padding stays zero and its Jacobian columns are not
-//! computed.
+//! Two methods of the `differential-equations` crate: Dormand–Prince 8(5,3) (explicit,
+//! 7th-order dense output), and Radau IIA of order 5 (implicit, L-stable) for the stiff
+//! loops of large stiffnesses, where an explicit method's step is bounded by the fastest
+//! mode even once that mode has decayed; [`Method::Auto`] picks one per run from the
+//! stiffness index ρ·T. The crate's Radau needed three workarounds (see [`radau`]). Its
+//! Jacobian is by forward differences: the laws are written over `f64` only, so
+//! num-dual cannot differentiate the closed loop through them. Radau damps what it
+//! steps over: an undamped fast mode loses energy in proportion to the tolerance
+//! (measured in the `integrators` tests).
 
 use differential_equations::control::ControlFlag;
 use differential_equations::interpolate::Interpolation;
@@ -48,9 +50,9 @@ pub const RADAU_CAPACITY: usize = 128;
 
 /// Above this stiffness index ρ·T (the loop's fastest rate at the start times the
 /// horizon) [`Method::Auto`] integrates with Radau IIA. Dormand–Prince takes about
-/// ρ·T / 0.7 steps of 12 evaluations; below 1e4 (≈ 14 000 steps) it is as fast as Radau
-/// on these loops and free of numerical damping, above it Radau is faster (measured in
-/// docs/model.md, "Integrators").
+/// ρ·T / 0.7 steps of 12 evaluations. Measured on (28) over 10 s: at K₀ = diag(400, 450)
+/// Dormand–Prince takes 0.13 s and Radau 0.26 s, at 1e4·K₀ 4.55 s and 1.99 s; below the
+/// limit the explicit method is also free of numerical damping.
 pub const STIFFNESS_INDEX_LIMIT: f64 = 1e4;
 
 /// Settings of the adaptive integration.

@@ -321,10 +321,11 @@ impl Sweep<'_> {
             .controller
             .build(&scenario.model, &scenario.gains)
             .state_len();
-        let method = scenario
-            .timing
-            .integrator
-            .choice(item.rho, item.horizon, 4 * N + state_len + 1);
+        let method =
+            scenario
+                .timing
+                .integrator
+                .choice(item.rho, item.horizon, 4 * N + state_len + 1);
         if item.start == Start::SlowManifold {
             scenario.start = slow_manifold_start(&scenario);
         }
