@@ -1,4 +1,8 @@
 //! The command line: clap types, and their validation into library requests.
+//!
+//! It is part of the library so that a crate with laws of its own gets every command
+//! for them: its `main` registers the laws and hands the [`Registry`] to [`main`] (the
+//! `flexjoint` binary does the same with the built-ins only).
 
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -8,25 +12,29 @@ use std::sync::atomic::AtomicUsize;
 use std::time::Instant;
 
 use anyhow::{Context, bail};
+use clap::error::ErrorKind;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-use flexjoint::control::ControllerKind;
-use flexjoint::effects::Effect;
-use flexjoint::engine::continuous::{Integrator, Method};
-use flexjoint::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
-use flexjoint::experiment::{Mode, Progress, Stop, Timing};
-use flexjoint::report::{self, number};
-use flexjoint::robot::mjcf::{self, Variant};
-use flexjoint::robot::{Description, Plane};
-use flexjoint::study::{self, Setup};
+use crate::control::law::EXTERNAL_PREFIX;
+use crate::control::{Law, Registry};
+use crate::effects::Effect;
+use crate::engine::continuous::{Integrator, Method};
+use crate::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
+use crate::experiment::matrix::Campaign;
+use crate::experiment::{Mode, Progress, Stop, Timing, slurm, store};
+use crate::report::{self, number};
+use crate::robot::meshes::PackagePath;
+use crate::robot::mjcf::{self, Variant};
+use crate::robot::{Description, Plane};
+use crate::study::{self, Setup};
 
 /// Validation harness for flexible-joint robot controllers (Brogliato, Ortega & Lozano 1995).
 ///
 /// Without a subcommand, the options are those of `run`.
 #[derive(Debug, Parser)]
 #[command(name = "flexjoint", version, args_conflicts_with_subcommands = true)]
-pub struct Cli {
+struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
     #[command(flatten)]
@@ -46,9 +54,68 @@ enum Command {
     Robustness(RobustnessArgs),
     /// Sampled-data control: the lowest zero-order-hold rate at which each law converges.
     Sampling(SamplingArgs),
+    /// Section 4.3: each closed loop of (24)–(28) as passive blocks in negative feedback,
+    /// ∫yᵀu ≥ −β(0) checked from random starts, analytic and on MuJoCo with each effect.
+    Passivity(PassivityArgs),
+    /// Run a campaign file: a matrix of runs with Monte Carlo draws, written as one
+    /// table (Parquet and CSV); resumable, shardable, and on Slurm with --slurm.
+    Campaign(CampaignArgs),
+    /// Gather the shard folders of one campaign into the table an unsharded run writes.
+    Merge(MergeArgs),
     /// Model files derived from a robot description.
     #[command(subcommand)]
     Model(ModelCommand),
+}
+
+#[derive(Debug, Clone, Args)]
+struct CampaignArgs {
+    /// The campaign file (docs/campaigns.md).
+    #[arg(value_name = "FILE.toml")]
+    file: PathBuf,
+    /// Output folder [default: logs/<campaign name>, logs/<name>/shard-<i> with --shard].
+    /// Started again on the same folder, the campaign skips the runs recorded there.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Run only the runs whose index is i mod N.
+    #[arg(long, value_name = "i/N", conflicts_with = "slurm")]
+    shard: Option<String>,
+    /// Write a Slurm job array (one task per shard) and its merge job into DIR instead of
+    /// running.
+    #[arg(long, value_name = "DIR")]
+    slurm: Option<PathBuf>,
+    /// With --slurm: also submit them (sbatch).
+    #[arg(long, requires = "slurm")]
+    submit: bool,
+    /// With --slurm: array tasks (shards).
+    #[arg(long, value_name = "N", default_value_t = 4, requires = "slurm")]
+    tasks: usize,
+    /// With --slurm: CPUs per task.
+    #[arg(long, value_name = "N", default_value_t = 2, requires = "slurm")]
+    cpus_per_task: usize,
+    /// With --slurm: memory per task (Slurm syntax).
+    #[arg(long, value_name = "SIZE", default_value = "2G", requires = "slurm")]
+    mem: String,
+    /// With --slurm: wall-time limit per task (Slurm syntax).
+    #[arg(
+        long,
+        value_name = "TIME",
+        default_value = "2:00:00",
+        requires = "slurm"
+    )]
+    time: String,
+    /// With --slurm: partition [default: the cluster's].
+    #[arg(long, value_name = "NAME", requires = "slurm")]
+    partition: Option<String>,
+}
+
+#[derive(Debug, Clone, Args)]
+struct MergeArgs {
+    /// The shard folders of one campaign.
+    #[arg(value_name = "DIR", required = true)]
+    dirs: Vec<PathBuf>,
+    /// Where to write the merged campaign folder.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -57,6 +124,10 @@ struct StudyArgs {
     /// same as models/arm2.toml].
     #[arg(long, value_name = "TOML")]
     model: Option<PathBuf>,
+    /// Where `package://` mesh URIs are looked up, before ROS_PACKAGE_PATH and the URDF's
+    /// folder (repeatable).
+    #[arg(long, value_name = "DIR")]
+    package_path: Vec<PathBuf>,
     /// The most samples a campaign of the study may take (over its runs and engines).
     #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_SAMPLES)]
     max_samples: f64,
@@ -82,6 +153,10 @@ struct PaperArgs {
     /// horizon is cut to its first fast transient.
     #[arg(long, default_value_t = study::continuity::Options::default().step_budget)]
     step_budget: usize,
+    /// Laws of the continuity sweep: paper (its five laws), or comma-separated names
+    /// (e.g. composite,tomei,dlr for the laws of its conclusion).
+    #[arg(long, value_name = "NAME,…|paper", default_value = "paper")]
+    continuity_controller: String,
     /// Write no MCAP recording.
     #[arg(long)]
     no_mcap: bool,
@@ -106,7 +181,8 @@ struct NoiseArgs {
     /// Seed of the noise.
     #[arg(long, default_value_t = study::noise::Options::default().seed)]
     seed: u64,
-    /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
+    /// Law(s): all (the baseline, the paper's five laws and the three of its conclusion:
+    /// composite, tomei, dlr), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -135,8 +211,9 @@ struct RobustnessArgs {
     /// Simulated time per run, s.
     #[arg(long, default_value_t = study::robustness::Options::default().duration)]
     duration: f64,
-    /// Law(s): all (the paper's five flexible-joint laws and adaptive-backstepping; the rigid
-    /// baseline has no nominal run on the flexible MuJoCo arm), or comma-separated names.
+    /// Law(s): all (the paper's five flexible-joint laws, adaptive-backstepping, composite,
+    /// tomei and dlr; the rigid baseline has no nominal run on the flexible MuJoCo arm), or
+    /// comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
 }
@@ -160,9 +237,32 @@ struct SamplingArgs {
     /// Largest final |q̃1| of a converged run, rad.
     #[arg(long, default_value_t = study::sampling::Options::default().tolerance)]
     tolerance: f64,
-    /// Law(s): all (the baseline and the paper's five laws), or comma-separated names.
+    /// Law(s): all (the baseline, the paper's five laws and the three of its conclusion:
+    /// composite, tomei, dlr), or comma-separated names.
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
+}
+
+#[derive(Debug, Clone, Args)]
+struct PassivityArgs {
+    #[command(flatten)]
+    study: StudyArgs,
+    /// Random starts per law, stiffness set and column.
+    #[arg(long, default_value_t = study::passivity::Options::default().starts)]
+    starts: usize,
+    /// Seed of the random starts.
+    #[arg(long, default_value_t = study::passivity::Options::default().seed)]
+    seed: u64,
+    /// Effects, one MuJoCo column each: comma-separated NAME[=VALUE] (see `run
+    /// --effect`), all at their default strengths, or none.
+    #[arg(long, value_name = "NAME[=VALUE],…|all|none", default_value = "all")]
+    effects: String,
+    /// Output grid of the analytic runs and control rate of the MuJoCo runs, Hz.
+    #[arg(long, default_value_t = study::passivity::Options::default().rate)]
+    rate: f64,
+    /// Simulated time per run, s.
+    #[arg(long, default_value_t = study::passivity::Options::default().duration)]
+    duration: f64,
 }
 
 #[derive(Debug, Subcommand)]
@@ -177,6 +277,10 @@ struct MjcfArgs {
     /// Robot description: a TOML file beside its URDF.
     #[arg(long, value_name = "TOML", default_value = "models/arm2.toml")]
     model: PathBuf,
+    /// Where `package://` mesh URIs are looked up, before ROS_PACKAGE_PATH and the URDF's
+    /// folder (repeatable).
+    #[arg(long, value_name = "DIR")]
+    package_path: Vec<PathBuf>,
     /// Write only this variant.
     #[arg(long, value_enum)]
     variant: Option<VariantArg>,
@@ -252,11 +356,16 @@ struct RunArgs {
     /// same as models/arm2.toml].
     #[arg(long, value_name = "TOML")]
     model: Option<PathBuf>,
+    /// Where `package://` mesh URIs are looked up, before ROS_PACKAGE_PATH and the URDF's
+    /// folder (repeatable).
+    #[arg(long, value_name = "DIR")]
+    package_path: Vec<PathBuf>,
     /// Simulator.
     #[arg(long, value_enum, default_value_t = EngineArg::Analytic)]
     engine: EngineArg,
     /// Law(s): all, or comma-separated names among slotine-li, decoupling, backstepping,
-    /// backstepping-robust, passivity-lb, passivity, adaptive-backstepping.
+    /// backstepping-robust, passivity-lb, passivity, adaptive-backstepping, composite,
+    /// tomei, dlr (tomei and dlr regulate: they run on the rest-to-rest reference).
     #[arg(long, value_name = "NAME|all", default_value = "all")]
     controller: String,
     /// Joint stiffness: a set of the model file (e.g. A, B) or values k1,k2,… in N·m/rad.
@@ -299,8 +408,8 @@ struct RunArgs {
     #[arg(long, value_name = "N", default_value_t = DEFAULT_MAX_SAMPLES)]
     max_samples: f64,
     /// Unmodelled effect NAME[=VALUE] on the MuJoCo side (repeatable): damping, friction,
-    /// coupling, stiffness, rotor-inertia, payload (model effects); saturation, noise,
-    /// delay (loop effects, also on --engine analytic).
+    /// coupling, stiffness, rotor-inertia, payload, joint-limits (model effects);
+    /// saturation, noise, delay (loop effects, also on --engine analytic).
     #[arg(long = "effect", value_name = "NAME[=VALUE]")]
     effects: Vec<String>,
     /// Seed of the measurement noise.
@@ -333,19 +442,79 @@ struct RunArgs {
     out: PathBuf,
 }
 
-/// Exit code of a single run that diverged (its outputs are written).
+/// Exit code of a single run that diverged or whose controller failed (its outputs are
+/// written).
 const DIVERGED: u8 = 3;
 
+/// Parses the process's command line and runs it with the laws of `registry`; errors
+/// are one line on stderr, with exit code 2 for usage errors, 1 for the others and 3
+/// for a single run that diverged or whose controller failed.
+///
+/// A crate with laws of its own calls it from its `main`:
+///
+/// ```no_run
+/// # use flexjoint::control::{Controller, Gains, Registry, UserLaw};
+/// # use flexjoint::robot::FlexibleJointRobot;
+/// # struct MyLaw;
+/// # impl UserLaw for MyLaw {
+/// #     fn build<const N: usize>(&self, m: &FlexibleJointRobot<N>, g: &Gains<N>)
+/// #         -> Box<dyn Controller<N>> { flexjoint::control::ControllerKind::Passivity.build(m, g) }
+/// # }
+/// fn main() -> std::process::ExitCode {
+///     match Registry::builtin().register("my-law", MyLaw) {
+///         Ok(registry) => flexjoint::cli::main(&registry),
+///         Err(e) => {
+///             eprintln!("{e}");
+///             std::process::ExitCode::FAILURE
+///         }
+///     }
+/// }
+/// ```
+pub fn main(registry: &Registry) -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            say(&format!("flexjoint: {}", one_line(&e.to_string())));
+            return ExitCode::from(2);
+        }
+    };
+    match execute(cli, registry) {
+        Ok(code) => code,
+        Err(e) => {
+            say(&format!("flexjoint: {e:#}"));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// clap's usage errors on one line, without the "error:" prefix and the help hint.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .map(|l| l.strip_prefix("error: ").unwrap_or(l))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 /// Runs the parsed command line.
-pub fn execute(cli: Cli) -> anyhow::Result<ExitCode> {
+fn execute(cli: Cli, registry: &Registry) -> anyhow::Result<ExitCode> {
     match cli.command {
-        Some(Command::Run(args)) => run(args),
+        Some(Command::Run(args)) => run(args, registry),
         Some(Command::Paper(args)) => paper(args),
-        Some(Command::Noise(args)) => noise(args),
-        Some(Command::Robustness(args)) => robustness(args),
-        Some(Command::Sampling(args)) => sampling(args),
+        Some(Command::Noise(args)) => noise(args, registry),
+        Some(Command::Robustness(args)) => robustness(args, registry),
+        Some(Command::Sampling(args)) => sampling(args, registry),
+        Some(Command::Passivity(args)) => passivity(args),
+        Some(Command::Campaign(args)) => campaign_file(args, registry),
+        Some(Command::Merge(args)) => merge(args),
         Some(Command::Model(ModelCommand::Mjcf(args))) => mjcf(args),
-        None => run(cli.run),
+        None => run(cli.run, registry),
     }
 }
 
@@ -354,7 +523,7 @@ impl StudyArgs {
     /// place) before anything runs.
     fn setup(self, study: &str) -> anyhow::Result<Setup> {
         positive("--max-samples", self.max_samples)?;
-        let description = load_model(self.model.as_deref())?;
+        let description = load_model(self.model.as_deref(), &self.package_path)?;
         let setup = Setup {
             description,
             plane: plane(self.plane),
@@ -373,17 +542,22 @@ impl StudyArgs {
     }
 }
 
-/// The robot: the TOML at `path`, or the built-in arm.
-fn load_model(path: Option<&Path>) -> anyhow::Result<Description> {
-    Ok(match path {
-        Some(path) => Description::load(path)?,
+/// The robot: the TOML at `path` (meshes looked up in `packages` first), or the built-in
+/// arm; what loading noticed goes to stderr, a line each.
+fn load_model(path: Option<&Path>, packages: &[PathBuf]) -> anyhow::Result<Description> {
+    let description = match path {
+        Some(path) => Description::load_with(path, &PackagePath::new(packages))?,
         None => Description::builtin()?,
-    })
+    };
+    for warning in &description.warnings {
+        say(&format!("flexjoint: warning: {warning}"));
+    }
+    Ok(description)
 }
 
 /// Writes one line to standard error (a closed stderr is ignored: there is nowhere left
 /// to say anything).
-pub fn say(line: &str) {
+fn say(line: &str) {
     let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
@@ -437,6 +611,19 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
         points: args.points,
         k_max: args.k_max,
         step_budget: args.step_budget,
+        controllers: match args.continuity_controller.as_str() {
+            "paper" => study::paper_order(),
+            list => parse_controllers(list, &Registry::builtin())?
+                .into_iter()
+                .map(|law| match law {
+                    Law::Builtin(kind) => Ok(kind),
+                    other => bail!(
+                        "--continuity-controller takes the built-in laws, got '{}'",
+                        other.name()
+                    ),
+                })
+                .collect::<anyhow::Result<_>>()?,
+        },
         ..Default::default()
     };
     // The comparison, the adaptation campaign and the sweep share the cores: the sweep
@@ -456,7 +643,7 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     files.extend(adaptation.write(&setup)?);
     if !args.no_mcap {
         let mcap = setup.file("paper.mcap")?;
-        let layout = flexjoint::log::layout::path(&mcap);
+        let layout = crate::log::layout::path(&mcap);
         files.extend([mcap, layout]);
     }
     let mut text = study::paper::metrics_table(&rows).markdown();
@@ -484,27 +671,35 @@ fn paper(args: PaperArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
-fn noise(args: NoiseArgs) -> anyhow::Result<ExitCode> {
+fn noise(args: NoiseArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--rate", args.rate, args.duration)?;
     if let Some(bad) = args.levels.iter().find(|l| !(**l >= 0.0 && l.is_finite())) {
         bail!("--levels must be non-negative, got {}", number(*bad));
     }
     unique("--levels", &args.levels, |l| number(*l))?;
+    let setup = args.study.setup("noise")?;
     let options = study::noise::Options {
         levels: args.levels,
         rate: args.rate,
         duration: args.duration,
         seed: args.seed,
-        controllers: study_controllers(&args.controller, study::paper::controllers())?,
+        controllers: fitting(
+            &setup,
+            &args.controller,
+            study_controllers(
+                &args.controller,
+                study::noise::Options::default().controllers,
+                registry,
+            )?,
+        ),
     };
-    let setup = args.study.setup("noise")?;
     let result = study::noise::run(&setup, &options)?;
     let files = result.write(&setup)?;
     finish(&setup, &files, started)
 }
 
-fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
+fn robustness(args: RobustnessArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--rate", args.rate, args.duration)?;
     for &e in &args.parameter_error {
@@ -519,6 +714,7 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
             .collect::<Result<Vec<_>, _>>()?,
     };
     unique("--effects", &effects, Effect::label)?;
+    let setup = args.study.setup("robustness")?;
     let options = study::robustness::Options {
         effects,
         parameter_errors: args
@@ -528,18 +724,50 @@ fn robustness(args: RobustnessArgs) -> anyhow::Result<ExitCode> {
             .collect(),
         rate: args.rate,
         duration: args.duration,
-        controllers: study_controllers(
+        controllers: fitting(
+            &setup,
             &args.controller,
-            study::robustness::Options::default().controllers,
-        )?,
+            study_controllers(
+                &args.controller,
+                study::robustness::Options::default().controllers,
+                registry,
+            )?,
+        ),
     };
-    let setup = args.study.setup("robustness")?;
     let result = study::robustness::run(&setup, &options)?;
     let files = result.write(&setup)?;
     finish(&setup, &files, started)
 }
 
-fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
+fn passivity(args: PassivityArgs) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    control_grid("--rate", args.rate, args.duration)?;
+    if args.starts == 0 {
+        bail!("--starts must be at least 1");
+    }
+    let effects = match args.effects.as_str() {
+        "all" => Effect::defaults(),
+        "none" => Vec::new(),
+        list => list
+            .split(',')
+            .map(Effect::parse)
+            .collect::<Result<Vec<_>, _>>()?,
+    };
+    unique("--effects", &effects, Effect::label)?;
+    let options = study::passivity::Options {
+        starts: args.starts,
+        seed: args.seed,
+        effects,
+        duration: args.duration,
+        rate: args.rate,
+    };
+    let setup = args.study.setup("passivity")?;
+    let result = study::passivity::run(&setup, &options)?;
+    let files = result.write(&setup)?;
+    finish(&setup, &files, started)
+}
+
+fn sampling(args: SamplingArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     control_grid("--min-rate", args.min_rate, args.duration)?;
     positive("--tolerance", args.tolerance)?;
@@ -550,16 +778,24 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
             number(args.max_rate)
         );
     }
+    let setup = args.study.setup("sampling")?;
     let options = study::sampling::Options {
         min_rate: args.min_rate,
         max_rate: args.max_rate,
         steps: args.steps,
         duration: args.duration,
         tolerance: args.tolerance,
-        controllers: study_controllers(&args.controller, study::paper::controllers())?,
+        controllers: fitting(
+            &setup,
+            &args.controller,
+            study_controllers(
+                &args.controller,
+                study::sampling::Options::default().controllers,
+                registry,
+            )?,
+        ),
         ..Default::default()
     };
-    let setup = args.study.setup("sampling")?;
     let result = study::sampling::run(&setup, &options)?;
     let files = result.write(&setup)?;
     emit(
@@ -580,6 +816,123 @@ fn sampling(args: SamplingArgs) -> anyhow::Result<ExitCode> {
     finish(&setup, &files, started)
 }
 
+fn campaign_file(args: CampaignArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let campaign = Campaign::load(&args.file, registry)?;
+    if let Some(dir) = &args.slurm {
+        if args.tasks == 0 {
+            bail!("--tasks must be at least 1, got 0");
+        }
+        if args.cpus_per_task == 0 {
+            bail!("--cpus-per-task must be at least 1, got 0");
+        }
+        let resources = slurm::Resources {
+            tasks: args.tasks,
+            cpus_per_task: args.cpus_per_task,
+            memory: args.mem,
+            time: args.time,
+            partition: args.partition,
+        };
+        let scripts = slurm::write(&args.file, &campaign.name, dir, &resources)?;
+        let mut text = format!(
+            "wrote {}\nwrote {}\n",
+            scripts.array.display(),
+            scripts.merge.display()
+        );
+        if args.submit {
+            let (array, merge) = slurm::submit(&scripts)?;
+            text += &format!(
+                "submitted job array {array} ({} tasks) and merge job {merge}; the table will be in {}\n",
+                resources.tasks,
+                scripts.merged.display()
+            );
+        }
+        emit(&text)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let shard = match &args.shard {
+        Some(spec) => store::Shard::parse(spec).map_err(anyhow::Error::msg)?,
+        None => store::Shard::ALL,
+    };
+    let out = match args.out {
+        Some(out) => out,
+        None if shard == store::Shard::ALL => PathBuf::from("logs").join(&campaign.name),
+        None => PathBuf::from("logs")
+            .join(&campaign.name)
+            .join(format!("shard-{}", shard.index)),
+    };
+    let mut execution = store::Execution {
+        out,
+        shard,
+        stop: Stop::new(interruption()?),
+        progress: Progress::default(),
+    };
+    let pending = store::pending(&campaign, &execution)?;
+    let target = if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let periods: f64 = pending
+        .iter()
+        .map(|r| crate::experiment::whole_periods(r.duration, r.rate) + 1.0)
+        .sum();
+    let bar = ProgressBar::with_draw_target(Some(periods as u64), target);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix} [{bar:30}] {percent:>3}% of the control periods, {elapsed}, ETA {eta}",
+    ) {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar.set_prefix(campaign.name.clone());
+    execution.progress = Progress::new(bar.clone());
+    let summary = store::execute(&campaign, &execution);
+    bar.finish_and_clear();
+    let summary = summary?;
+    let mut text = format!(
+        "campaign {}: {} runs, {} recorded before, {} now ({:.1} s)\n",
+        campaign.name,
+        summary.runs,
+        summary.skipped,
+        summary.recorded,
+        started.elapsed().as_secs_f64()
+    );
+    let mut files = summary.tables.clone();
+    if !summary.tables.is_empty() {
+        files.extend(report::campaign::figures(
+            &summary.rows,
+            &execution.out,
+            &campaign.name,
+            campaign.converged_final_error,
+        )?);
+    }
+    for f in &files {
+        text += &format!("wrote {}\n", f.display());
+    }
+    emit(&text)?;
+    let missing = summary.runs - summary.skipped - summary.recorded;
+    if let Some(code) = stopped(
+        &execution.stop,
+        &format!(
+            "{missing} run(s) not recorded; the same command resumes from {}",
+            execution.out.display()
+        ),
+    ) {
+        return Ok(code);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn merge(args: MergeArgs) -> anyhow::Result<ExitCode> {
+    let files = store::merge(&args.dirs, &args.out)?;
+    emit(
+        &files
+            .iter()
+            .map(|f| format!("wrote {}\n", f.display()))
+            .collect::<String>(),
+    )?;
+    Ok(ExitCode::SUCCESS)
+}
+
 fn plane(arg: PlaneArg) -> Plane {
     match arg {
         PlaneArg::Horizontal => Plane::Horizontal,
@@ -588,7 +941,7 @@ fn plane(arg: PlaneArg) -> Plane {
 }
 
 fn mjcf(args: MjcfArgs) -> anyhow::Result<ExitCode> {
-    let description = Description::load(&args.model)?;
+    let description = load_model(Some(&args.model), &args.package_path)?;
     let mut text = String::new();
     let variants = match args.variant {
         None => Variant::ALL.to_vec(),
@@ -609,9 +962,9 @@ fn mjcf(args: MjcfArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
+fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     let format = args.format;
-    let mut request = args.validate()?;
+    let mut request = args.validate(registry)?;
     let bar = progress_bar(&request);
     request.progress = Progress::new(bar.clone());
     let rows = campaign::execute(&request);
@@ -627,7 +980,7 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
                 text += &format!(
                     "recording: {} (open it in Foxglove with the layout {} beside it)\n",
                     path.display(),
-                    flexjoint::log::layout::path(path).display()
+                    crate::log::layout::path(path).display()
                 );
             }
             text
@@ -639,12 +992,12 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         return Ok(code);
     }
     // A single run (one law at one stiffness, on one engine or two in lockstep) that
-    // diverged is a failed command, and so is a campaign whose every run diverged; in
-    // other campaigns a divergence is a result among others.
+    // diverged or whose controller failed is a failed command, and so is a campaign whose
+    // every run did; in other campaigns these are results among others.
     let single = request.controllers.len() == 1 && request.stiffness_sets.len() == 1;
-    let diverged: Vec<&report::Row> = rows.iter().filter(|r| r.diverged()).collect();
-    if single && !diverged.is_empty() {
-        for r in diverged {
+    let ended: Vec<&report::Row> = rows.iter().filter(|r| r.diverged() || r.failed()).collect();
+    if single && !ended.is_empty() {
+        for r in ended {
             say(&format!(
                 "flexjoint: the {} run of {} {}; its outputs are written",
                 r.engine,
@@ -654,9 +1007,13 @@ fn run(args: RunArgs) -> anyhow::Result<ExitCode> {
         }
         return Ok(ExitCode::from(DIVERGED));
     }
-    if !rows.is_empty() && diverged.len() == rows.len() {
+    if !rows.is_empty() && ended.len() == rows.len() {
+        let what = match ended.iter().all(|r| r.diverged()) {
+            true => "diverged",
+            false => "diverged or failed",
+        };
         say(&format!(
-            "flexjoint: every run diverged ({} runs); their outputs are written",
+            "flexjoint: every run {what} ({} runs); their outputs are written",
             rows.len()
         ));
         return Ok(ExitCode::from(DIVERGED));
@@ -683,7 +1040,7 @@ fn progress_bar(request: &Request) -> ProgressBar {
 
 impl RunArgs {
     /// The second validation stage: files loaded, names resolved, numbers checked.
-    fn validate(self) -> anyhow::Result<Request> {
+    fn validate(self, registry: &Registry) -> anyhow::Result<Request> {
         control_grid("--rate", self.rate, self.duration)?;
         positive("--dt", self.dt)?;
         positive("--rtol", self.rtol)?;
@@ -693,8 +1050,8 @@ impl RunArgs {
             bail!("--step-budget must be at least 1, got 0");
         }
         parameter_error(self.parameter_error)?;
-        let description = load_model(self.model.as_deref())?;
-        let controllers = parse_controllers(&self.controller)?;
+        let description = load_model(self.model.as_deref(), &self.package_path)?;
+        let controllers = parse_controllers(&self.controller, registry)?;
         let stiffness_sets: Vec<_> = if self.stiffness.is_empty() {
             description.default_stiffness_sets()
         } else {
@@ -711,7 +1068,11 @@ impl RunArgs {
                 controllers.len()
             ),
             Some(None) => {
-                let name = format!("{}-{}.csv", description.name, controllers[0].name());
+                let name = format!(
+                    "{}-{}.csv",
+                    description.name,
+                    file_safe(controllers[0].name())
+                );
                 Some(output_folder(&self.out)?.join(name))
             }
             Some(Some(path)) => Some(path),
@@ -748,6 +1109,7 @@ impl RunArgs {
             effects,
             seed: self.seed,
             parameter_error: self.parameter_error,
+            link_errors: Vec::new(),
             controllers,
             stiffness_sets,
             plane: plane(self.plane),
@@ -854,37 +1216,72 @@ fn positive(option: &str, value: f64) -> anyhow::Result<()> {
     }
 }
 
+/// The laws of a study's `--controller all` that fit its robot: one that does not (the
+/// adaptive law on the Panda) is left out with a line on stderr instead of failing the
+/// study; a law named explicitly still fails it.
+fn fitting(setup: &Setup, spec: &str, laws: Vec<Law>) -> Vec<Law> {
+    if spec != "all" {
+        return laws;
+    }
+    laws.into_iter()
+        .filter(|law| {
+            let request = setup.request(
+                vec![law.clone()],
+                setup.stiffness_sets(),
+                Timing::paper(Mode::Sampled),
+                1.0,
+            );
+            match campaign::validate(&request) {
+                Ok(()) => true,
+                Err(e) => {
+                    say(&format!("flexjoint: left out of the study: {e}"));
+                    false
+                }
+            }
+        })
+        .collect()
+}
+
 /// A study's `--controller`: `all` is the study's own set (`default`), else the named laws.
 fn study_controllers(
     spec: &str,
-    default: Vec<ControllerKind>,
-) -> anyhow::Result<Vec<ControllerKind>> {
-    if spec == "all" {
-        Ok(default)
-    } else {
-        parse_controllers(spec)
+    default: Vec<impl Into<Law>>,
+    registry: &Registry,
+) -> anyhow::Result<Vec<Law>> {
+    match spec {
+        "all" => Ok(default.into_iter().map(Into::into).collect()),
+        spec => parse_controllers(spec, registry),
     }
 }
 
-fn parse_controllers(spec: &str) -> anyhow::Result<Vec<ControllerKind>> {
+/// The laws of a `--controller` list: `all`, or comma-separated names, of which an
+/// `external:CMD` takes the rest of the list (its command may hold commas).
+fn parse_controllers(spec: &str, registry: &Registry) -> anyhow::Result<Vec<Law>> {
     if spec == "all" {
-        return Ok(ControllerKind::ALL.to_vec());
+        return Ok(registry.all());
     }
-    let controllers = spec
-        .split(',')
-        .map(|name| {
-            ControllerKind::from_name(name.trim()).with_context(|| {
-                let known: Vec<&str> = ControllerKind::ALL.iter().map(|k| k.name()).collect();
-                format!(
-                    "unknown controller '{}' (expected all or one of {})",
-                    name.trim(),
-                    known.join(", ")
-                )
-            })
-        })
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    unique("--controller", &controllers, |c| c.name())?;
+    let mut controllers = Vec::new();
+    let mut rest = spec;
+    while !rest.is_empty() {
+        let (name, tail) = match rest.trim_start().starts_with(EXTERNAL_PREFIX) {
+            true => (rest, ""),
+            false => rest.split_once(',').unwrap_or((rest, "")),
+        };
+        controllers.push(registry.law(name.trim())?);
+        rest = tail;
+    }
+    unique("--controller", &controllers, |c| c.name().to_string())?;
     Ok(controllers)
+}
+
+/// A law's name as part of a file name: `/`, spaces and the like become `_`.
+fn file_safe(name: &str) -> String {
+    name.chars()
+        .map(|c| match c.is_ascii_alphanumeric() || "-_.".contains(c) {
+            true => c,
+            false => '_',
+        })
+        .collect()
 }
 
 /// Creates the output folder if needed.

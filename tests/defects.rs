@@ -142,7 +142,9 @@ fn issue14_two_sigterms_inside_one_long_period_leave_closed_outputs() {
         "--csv",
         csv.to_str().unwrap(),
     ]);
-    let ended = signal_once_there(child, &dir.join("run.partial.mcap"), &["TERM", "TERM"]);
+    // The CSV file opens when the run starts (the recording before it): a signal that
+    // came between the two would stop the run before it began, with no CSV to check.
+    let ended = signal_once_there(child, &dir.join("run.partial.csv"), &["TERM", "TERM"]);
     assert_eq!(ended.code, Some(143), "{}", ended.stderr);
     assert_eq!(
         ended.stderr.trim_end(),
@@ -649,7 +651,7 @@ fn issue14_the_default_job_runs_outside_the_repository() {
 fn issue14_runs_past_the_stated_limits_are_refused_before_they_start() {
     assert_eq!(
         error_of(&["--duration", "1e5"], 1),
-        "flexjoint: the runs would take 1400000014 samples (14 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
+        "flexjoint: the runs would take 2000000020 samples (20 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
     );
     assert_eq!(
         error_of(&["--effect", "delay=10000000000"], 1),
@@ -661,7 +663,7 @@ fn issue14_runs_past_the_stated_limits_are_refused_before_they_start() {
     );
     assert_eq!(
         error_of(&["robustness", "--duration", "1e5"], 1),
-        "flexjoint: the runs would take 2400000024 samples (24 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
+        "flexjoint: the runs would take 3600000036 samples (36 engine run(s) × 100000001 samples), more than --max-samples 10000000: shorten --duration, lower --rate or raise --max-samples"
     );
 }
 

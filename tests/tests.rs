@@ -3,9 +3,12 @@
 mod util;
 
 mod adaptive;
+mod campaigns;
 mod cli;
+mod conclusion;
 mod convergence;
 mod defects;
+mod external;
 mod integrators;
 mod jets;
 mod kernels;
@@ -13,7 +16,10 @@ mod model;
 #[cfg(feature = "mujoco")]
 mod mujoco;
 mod paper;
+mod passivity;
 mod recording;
 mod reference;
+#[cfg(feature = "mujoco")]
+mod robots;
 mod studies;
 mod theorems;

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use nalgebra::SVector;
 use rayon::prelude::*;
 
 use super::record::{Tee, Trace};
@@ -12,7 +13,7 @@ use super::{
     ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Scenario, Stop, Timing,
     dispatch, run,
 };
-use crate::control::{ControllerKind, Gains};
+use crate::control::{Gains, Law};
 use crate::effects::Effect;
 use crate::log::csv::CsvRecorder;
 use crate::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
@@ -51,7 +52,7 @@ pub struct Request {
     /// The simulators.
     pub engines: Engines,
     /// The laws to run.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
     /// The stiffness sets to run each law at.
     pub stiffness_sets: Vec<StiffnessSet>,
     /// Plane of motion.
@@ -69,6 +70,10 @@ pub struct Request {
     /// Relative error of the controllers' link parameters: their model has every link's
     /// mass and inertia times 1 + this (the plant keeps the true ones). 0 = exact.
     pub parameter_error: f64,
+    /// Relative errors of each link's mass and inertia in the controllers' model, on top
+    /// of `parameter_error` (link i is scaled by (1 + parameter_error)(1 + link_errors\[i\]));
+    /// missing entries are 0. A campaign's Monte Carlo draws set them.
+    pub link_errors: Vec<f64>,
     /// Where to write the time series of each run as CSV (one controller only).
     pub csv: Option<PathBuf>,
     /// Where to write the MCAP recording of the campaign.
@@ -133,7 +138,7 @@ fn file_key(path: &Path) -> PathBuf {
 /// One run of a campaign: which law at which stiffness.
 #[derive(Clone, Debug)]
 struct RunSpec {
-    controller: ControllerKind,
+    controller: Law,
     stiffness: StiffnessSet,
     /// Position in the request's order.
     order: usize,
@@ -157,6 +162,17 @@ impl Request {
             return options(format!(
                 "effect '{}' changes the MuJoCo model: use --engine mujoco or both",
                 e.name()
+            ));
+        }
+        if self.timing.mode == Mode::Continuous
+            && let Some(law) = self
+                .controllers
+                .iter()
+                .find(|c| matches!(c, Law::External(_)))
+        {
+            return options(format!(
+                "controller '{}' is asked once per control period, under a zero-order hold: use --mode sampled",
+                law.name()
             ));
         }
         if self.timing.mode == Mode::Continuous && !self.effects.is_empty() {
@@ -216,7 +232,7 @@ impl Request {
         }
         if let Some(path) = &self.csv {
             for spec in &specs {
-                let streams = self.streams(spec.controller);
+                let streams = self.streams(&spec.controller);
                 for &engine in &streams {
                     outputs.push((
                         "--csv",
@@ -267,7 +283,7 @@ impl Request {
     fn specs(&self) -> Vec<RunSpec> {
         self.stiffness_sets
             .iter()
-            .flat_map(|s| self.controllers.iter().map(move |&c| (c, s)))
+            .flat_map(|s| self.controllers.iter().map(move |c| (c.clone(), s)))
             .enumerate()
             .map(|(order, (controller, s))| RunSpec {
                 controller,
@@ -281,29 +297,45 @@ impl Request {
     /// it: arm.md's start, the request's reference, timing, effects and parameter error.
     pub fn scenario<const N: usize>(
         &self,
-        controller: ControllerKind,
+        controller: impl Into<Law>,
         stiffness: &StiffnessSet,
     ) -> Result<Scenario<N>, CampaignError> {
+        let controller = controller.into();
         let plant = self
             .description
             .robot::<N>(self.plane, &stiffness.stiffness)?;
         let gains = Gains::new(&plant, &self.description.gains)?;
         let reference = match self.reference {
+            _ if controller.is_regulator() => Reference::rest_to_rest(self.duration / 2.0),
             ReferenceKind::Sinusoid => Reference::paper(),
             ReferenceKind::RestToRest => Reference::rest_to_rest(self.duration / 2.0),
-        };
-        let model = plant.with_link_scale(1.0 + self.parameter_error);
+        }
+        .about(&SVector::from_column_slice(
+            &self.description.reference_center,
+        ));
+        let start = Scenario::paper_start(&plant, &reference);
+        self.description
+            .check_limits(&reference, &start.q1, self.duration)?;
+        let model = plant.with_link_scales(&std::array::from_fn(|i| {
+            (1.0 + self.parameter_error) * (1.0 + self.link_errors.get(i).copied().unwrap_or(0.0))
+        }));
         // A law that does not fit the robot says so here, before any run builds it.
         controller
             .fits(&model, &gains)
             .map_err(|e| CampaignError::Options(format!("{}: {e}", controller.name())))?;
         Ok(Scenario {
-            start: Scenario::paper_start(&plant, &reference),
+            start,
             model,
             plant,
             gains,
             reference,
             controller,
+            joints: self
+                .description
+                .joint_names()
+                .into_iter()
+                .map(String::from)
+                .collect(),
             duration: self.duration,
             timing: self.timing,
             limits: Limits::default(),
@@ -315,7 +347,7 @@ impl Request {
     }
 
     /// The engines whose rows a run of `controller` reports (and whose streams CSV writes).
-    fn streams(&self, controller: ControllerKind) -> Vec<&'static str> {
+    fn streams(&self, controller: &Law) -> Vec<&'static str> {
         match self.engines {
             Engines::Analytic if controller.is_rigid() => vec!["rigid"],
             Engines::Analytic => vec!["analytic"],
@@ -408,7 +440,7 @@ impl Request {
 
     /// The rows of a run that a stop request kept from starting: interrupted at 0 s.
     fn not_started(&self, spec: &RunSpec) -> Vec<Row> {
-        self.streams(spec.controller)
+        self.streams(&spec.controller)
             .into_iter()
             .map(|engine| self.row(spec, Outcome::not_started(engine)))
             .collect()
@@ -417,13 +449,31 @@ impl Request {
     /// The row of one of `spec`'s streams that ended with `outcome`.
     fn row(&self, spec: &RunSpec, outcome: Outcome) -> Row {
         Row::new(
-            spec.controller,
+            spec.controller.clone(),
             &spec.stiffness,
             self.plane,
             &self.timing,
             self.duration,
             outcome,
         )
+    }
+
+    /// Runs `scenario` (one of this request's, e.g. with another start) on the request's
+    /// engines at `stiffness`, feeding `recorder`: for studies that observe the runs
+    /// themselves. Returns its rows.
+    pub fn run_scenario<const N: usize>(
+        &self,
+        scenario: &Scenario<N>,
+        stiffness: &StiffnessSet,
+        recorder: &mut dyn Recorder<N>,
+    ) -> Result<Vec<Row>, CampaignError> {
+        self.check()?;
+        let spec = RunSpec {
+            controller: scenario.controller.clone(),
+            stiffness: stiffness.clone(),
+            order: 0,
+        };
+        self.run_one(&spec, scenario, recorder)
     }
 
     /// Runs one scenario, feeding `recorder`, and returns its rows.
@@ -482,9 +532,7 @@ impl ForDof for Execute<'_> {
         let request = self.0;
         let specs = request.specs();
         // A law that does not fit the robot says so before any file is opened.
-        for spec in &specs {
-            request.scenario::<N>(spec.controller, &spec.stiffness)?;
-        }
+        Validate(request).call::<N>()?;
         let log = match &request.mcap {
             Some(path) => Some(McapLog::create(
                 path,
@@ -499,8 +547,8 @@ impl ForDof for Execute<'_> {
                 // Stopped before this run began: its rows say so, and no file is opened.
                 return Ok(request.not_started(spec));
             }
-            let scenario = request.scenario::<N>(spec.controller, &spec.stiffness)?;
-            let streams = request.streams(spec.controller);
+            let scenario = request.scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
+            let streams = request.streams(&spec.controller);
             let mut csv = match &request.csv {
                 Some(path) => streams
                     .iter()
@@ -603,6 +651,27 @@ fn csv_path(
         .map(|e| format!(".{}", e.to_string_lossy()))
         .unwrap_or_default();
     path.with_file_name(format!("{stem}-{}{extension}", labels.join("-")))
+}
+
+struct Validate<'a>(&'a Request);
+
+impl ForDof for Validate<'_> {
+    type Output = Result<(), CampaignError>;
+
+    fn call<const N: usize>(self) -> Self::Output {
+        for spec in self.0.specs() {
+            self.0
+                .scenario::<N>(spec.controller.clone(), &spec.stiffness)?;
+        }
+        Ok(())
+    }
+}
+
+/// Checks a request as [`execute`] does before it runs anything: the options go
+/// together, the outputs do not collide, and every law fits the robot.
+pub fn validate(request: &Request) -> Result<(), CampaignError> {
+    request.check()?;
+    dispatch(request.description.dof(), Validate(request))
 }
 
 /// Runs every (stiffness set, controller) pair of the request.

@@ -55,6 +55,9 @@ pub struct Options {
     pub samples: usize,
     /// Fit the growth exponents over k ≥ this. Default 100 (the asymptotic regime).
     pub fit_from: f64,
+    /// The laws swept (Slotine–Li joins on (28)'s grid when (28) is one of them).
+    /// Default: the paper's five.
+    pub controllers: Vec<ControllerKind>,
 }
 
 impl Default for Options {
@@ -67,6 +70,7 @@ impl Default for Options {
             max_horizon: 10.0,
             samples: 4000,
             fit_from: 100.0,
+            controllers: paper_order(),
         }
     }
 }
@@ -255,7 +259,7 @@ impl Sweep<'_> {
     fn items<const N: usize>(&self) -> Result<Vec<Item>, StudyError> {
         let mut items = Vec::new();
         for k in self.options.factors() {
-            for controller in paper_order() {
+            for &controller in &self.options.controllers {
                 let rho = fastest_rate(&self.scenario::<N>(controller, k)?);
                 let (horizon, rate, steps) = self.options.timing(rho);
                 let item = Item {
@@ -317,10 +321,7 @@ impl Sweep<'_> {
         scenario.duration = item.horizon;
         scenario.timing.rate = item.rate;
         scenario.timing.integrator = self.integrator(item);
-        let state_len = scenario
-            .controller
-            .build(&scenario.model, &scenario.gains)
-            .state_len();
+        let state_len = scenario.build_controller().state_len();
         let method =
             scenario
                 .timing
@@ -418,7 +419,7 @@ fn max_gap(a: &Trace, b: &Trace) -> f64 {
 /// φ̈ = 0 and φ⃛ = 0 at t = 0, so that the fast joint mode is not excited to leading
 /// order. Newton's method on (q2, q̇2), the loop being nearly affine in them.
 pub fn slow_manifold_start<const N: usize>(scenario: &Scenario<N>) -> State<N> {
-    let controller = scenario.controller.build(&scenario.model, &scenario.gains);
+    let controller = scenario.build_controller();
     debug_assert_eq!(
         controller.state_len(),
         0,

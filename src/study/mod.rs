@@ -11,6 +11,7 @@ pub mod adaptation;
 pub mod continuity;
 pub mod noise;
 pub mod paper;
+pub mod passivity;
 pub mod robustness;
 pub mod sampling;
 
@@ -22,7 +23,7 @@ use std::collections::BTreeMap;
 
 use rayon::prelude::*;
 
-use crate::control::ControllerKind;
+use crate::control::{ControllerKind, Law};
 use crate::experiment::campaign::{CampaignError, Engines, ReferenceKind, Request};
 use crate::experiment::{RecordError, Stop, Timing};
 use crate::report::figures::FigureError;
@@ -97,7 +98,7 @@ impl Setup {
     /// engine, without effects, files or traces; the caller adjusts the rest.
     pub fn request(
         &self,
-        controllers: Vec<ControllerKind>,
+        controllers: impl IntoIterator<Item = impl Into<Law>>,
         stiffness_sets: Vec<StiffnessSet>,
         timing: Timing,
         duration: f64,
@@ -105,7 +106,7 @@ impl Setup {
         Request {
             description: self.description.clone(),
             engines: Engines::Analytic,
-            controllers,
+            controllers: controllers.into_iter().map(Into::into).collect(),
             stiffness_sets,
             plane: self.plane,
             reference: ReferenceKind::Sinusoid,
@@ -114,6 +115,7 @@ impl Setup {
             effects: Vec::new(),
             seed: 1,
             parameter_error: 0.0,
+            link_errors: Vec::new(),
             csv: None,
             mcap: None,
             traces: false,
@@ -184,6 +186,16 @@ pub fn flexible_laws() -> Vec<ControllerKind> {
     paper_order()
         .into_iter()
         .chain([ControllerKind::AdaptiveBackstepping])
+        .collect()
+}
+
+/// The paper's flexible-joint laws and the adaptive law ([`flexible_laws`]), then the
+/// laws its conclusion points to ([`ControllerKind::CONCLUSION`]): what the robustness
+/// matrix compares.
+pub fn compared_laws() -> Vec<ControllerKind> {
+    flexible_laws()
+        .into_iter()
+        .chain(ControllerKind::CONCLUSION)
         .collect()
 }
 

@@ -9,7 +9,7 @@
 use std::path::PathBuf;
 
 use super::{Setup, StudyError, write};
-use crate::control::ControllerKind;
+use crate::control::Law;
 use crate::effects::Effect;
 use crate::experiment::campaign::{self, Engines};
 use crate::experiment::{Mode, Timing};
@@ -30,10 +30,11 @@ pub struct Options {
     pub rate: f64,
     /// Simulated time per run, s. Default 10.
     pub duration: f64,
-    /// The laws. Default: the paper's five flexible laws and the adaptive law (50). The
+    /// The laws. Default: the paper's five flexible laws, the adaptive law (50) and the
+    /// three laws of its conclusion (composite, Tomei, DLR). The
     /// rigid baseline has no nominal run here: on MuJoCo it drives the flexible arm (and
     /// diverges, non-collocated), while its analytic side is the rigid robot.
-    pub controllers: Vec<ControllerKind>,
+    pub controllers: Vec<Law>,
 }
 
 impl Default for Options {
@@ -43,7 +44,7 @@ impl Default for Options {
             parameter_errors: vec![0.5, -0.5],
             rate: 1000.0,
             duration: 10.0,
-            controllers: super::flexible_laws(),
+            controllers: super::compared_laws().into_iter().map(Law::from).collect(),
         }
     }
 }
@@ -152,11 +153,12 @@ impl Robustness {
     /// The ratio of a law at a stiffness set in the column labelled `label`.
     pub fn ratio_of(
         &self,
-        controller: ControllerKind,
+        controller: impl Into<Law>,
         set: &str,
         label: &str,
         measure: Measure,
     ) -> Option<f64> {
+        let controller = controller.into();
         let column = self.columns.iter().position(|c| c.label == label)?;
         let index = self.rows[0]
             .iter()
@@ -195,7 +197,7 @@ impl Robustness {
         for (c, column) in self.columns.iter().enumerate() {
             for (i, r) in self.rows[c].iter().enumerate() {
                 let mut cells = vec![
-                    r.controller.into(),
+                    r.controller.clone(),
                     r.equation.into(),
                     figures::diag(&r.stiffness),
                     column.label.clone(),

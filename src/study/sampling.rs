@@ -3,14 +3,16 @@
 //! scale, and the tracking error against the rate.
 //!
 //! A run converges when it completes within the divergence bounds and its final
-//! |q̃1| is at most [`Options::tolerance`]. Convergence is taken to be monotone in the
+//! |q̃1| is at most the law's limit: [`Options::tolerance`], or twice the law's own final
+//! |q̃1| in continuous time where that is larger (the composite law's O(K^−½) error, the
+//! set-point laws' slow settling). Convergence is taken to be monotone in the
 //! rate (faster sampling is closer to the continuous law, which converges); the scan
 //! shows where that holds.
 
 use std::path::PathBuf;
 
 use super::{Setup, StudyError, paper_order, write};
-use crate::control::ControllerKind;
+use crate::control::{self, ControllerKind};
 use crate::experiment::{self, ForDof, Mode, Timing, dispatch};
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
 use crate::report::tables::{Table, sci};
@@ -34,8 +36,9 @@ pub struct Options {
     pub tolerance: f64,
     /// Rates of the error scan per decade (0: no scan). Default 3.
     pub scan_per_decade: usize,
-    /// The laws. Default: the rigid baseline and every flexible law.
-    pub controllers: Vec<ControllerKind>,
+    /// The laws. Default: the rigid baseline, the paper's five flexible laws and the three
+    /// of its conclusion.
+    pub controllers: Vec<control::Law>,
 }
 
 impl Default for Options {
@@ -49,6 +52,8 @@ impl Default for Options {
             scan_per_decade: 3,
             controllers: std::iter::once(ControllerKind::SlotineLi)
                 .chain(paper_order())
+                .chain(ControllerKind::CONCLUSION)
+                .map(control::Law::from)
                 .collect(),
         }
     }
@@ -111,11 +116,14 @@ impl Threshold {
 #[derive(Clone, Debug)]
 pub struct Law {
     /// The law.
-    pub controller: ControllerKind,
+    pub controller: control::Law,
     /// The stiffness set.
     pub stiffness: StiffnessSet,
     /// Its lowest converging rate.
     pub threshold: Threshold,
+    /// The largest final |q̃1| that counts as converged for it, rad: the tolerance, or
+    /// twice its final |q̃1| in continuous time if larger.
+    pub limit: f64,
     /// The scan: (rate, row of the run at that rate).
     pub scan: Vec<(f64, Row)>,
 }
@@ -152,7 +160,7 @@ impl Study<'_> {
     /// One sampled run at `rate`.
     fn probe<const N: usize>(
         &self,
-        controller: ControllerKind,
+        controller: &control::Law,
         set: &StiffnessSet,
         rate: f64,
     ) -> Result<Row, StudyError> {
@@ -161,15 +169,15 @@ impl Study<'_> {
             ..Timing::paper(Mode::Sampled)
         };
         let request = self.setup.request(
-            vec![controller],
+            vec![controller.clone()],
             vec![set.clone()],
             timing,
             self.options.duration,
         );
-        let scenario = request.scenario::<N>(controller, set)?;
+        let scenario = request.scenario::<N>(controller.clone(), set)?;
         let outcome = experiment::run(&scenario, &mut ())?;
         Ok(Row::new(
-            controller,
+            controller.clone(),
             set,
             self.setup.plane,
             &timing,
@@ -178,37 +186,72 @@ impl Study<'_> {
         ))
     }
 
-    fn converges(&self, row: &Row) -> bool {
-        row.status == "completed" && row.final_error <= self.options.tolerance
+    /// The law's limit: the tolerance, or twice its final |q̃1| in continuous time.
+    /// An external law runs only under a hold: its limit is the tolerance.
+    fn limit<const N: usize>(
+        &self,
+        controller: &control::Law,
+        set: &StiffnessSet,
+    ) -> Result<f64, StudyError> {
+        if matches!(controller, control::Law::External(_)) {
+            return Ok(self.options.tolerance);
+        }
+        let request = self.setup.request(
+            vec![controller.clone()],
+            vec![set.clone()],
+            Timing::paper(Mode::Continuous),
+            self.options.duration,
+        );
+        let outcome = experiment::run(&request.scenario::<N>(controller.clone(), set)?, &mut ())?;
+        let own = if outcome.divergence.is_none() {
+            2.0 * outcome.metrics.final_error
+        } else {
+            0.0
+        };
+        Ok(self.options.tolerance.max(own))
     }
 
-    /// Bisection on log(rate) between `min_rate` and `max_rate`.
+    fn converges(row: &Row, limit: f64) -> bool {
+        row.status == "completed" && row.final_error <= limit
+    }
+
+    /// Bisection on log(rate) between `min_rate` and `max_rate`, with the law's limit.
     fn threshold<const N: usize>(
         &self,
-        controller: ControllerKind,
+        controller: &control::Law,
         set: &StiffnessSet,
-    ) -> Result<Threshold, StudyError> {
+    ) -> Result<(Threshold, f64), StudyError> {
         let o = self.options;
+        let limit = self.limit::<N>(controller, set)?;
+        let converges = |rate: f64| -> Result<bool, StudyError> {
+            Ok(Self::converges(
+                &self.probe::<N>(controller, set, rate)?,
+                limit,
+            ))
+        };
         let (mut lo, mut hi) = (o.min_rate, o.max_rate);
-        if self.converges(&self.probe::<N>(controller, set, lo)?) {
-            return Ok(Threshold::Below(lo));
+        if converges(lo)? {
+            return Ok((Threshold::Below(lo), limit));
         }
         let mut hi_converges = false;
         for _ in 0..o.steps {
             let mid = (lo * hi).sqrt();
-            if self.converges(&self.probe::<N>(controller, set, mid)?) {
+            if converges(mid)? {
                 (hi, hi_converges) = (mid, true);
             } else {
                 lo = mid;
             }
         }
-        if !hi_converges && !self.converges(&self.probe::<N>(controller, set, hi)?) {
-            return Ok(Threshold::Above(hi));
+        if !hi_converges && !converges(hi)? {
+            return Ok((Threshold::Above(hi), limit));
         }
-        Ok(Threshold::At {
-            rate: hi,
-            below: lo,
-        })
+        Ok((
+            Threshold::At {
+                rate: hi,
+                below: lo,
+            },
+            limit,
+        ))
     }
 }
 
@@ -217,15 +260,15 @@ impl ForDof for Study<'_> {
 
     fn call<const N: usize>(self) -> Self::Output {
         let sets = self.setup.stiffness_sets();
-        let pairs: Vec<(ControllerKind, &StiffnessSet)> = sets
+        let pairs: Vec<(&control::Law, &StiffnessSet)> = sets
             .iter()
-            .flat_map(|s| self.options.controllers.iter().map(move |&c| (c, s)))
+            .flat_map(|s| self.options.controllers.iter().map(move |c| (c, s)))
             .collect();
         let rates = self.options.scan_rates();
         // Every run is its own task: the costly fast rates spread over the cores.
         enum Task<'a> {
-            Threshold(ControllerKind, &'a StiffnessSet),
-            Scan(ControllerKind, &'a StiffnessSet, f64),
+            Threshold(&'a control::Law, &'a StiffnessSet),
+            Scan(&'a control::Law, &'a StiffnessSet, f64),
         }
         let tasks: Vec<Task> = pairs
             .iter()
@@ -235,7 +278,7 @@ impl ForDof for Study<'_> {
             })
             .collect();
         enum Done {
-            Threshold(Threshold),
+            Threshold((Threshold, f64)),
             Scan(f64, Box<Row>),
         }
         let done = self.setup.parallel("sampling", &tasks, |task| match *task {
@@ -247,10 +290,11 @@ impl ForDof for Study<'_> {
         let mut laws: Vec<Law> = Vec::new();
         for (task, result) in tasks.iter().zip(done) {
             match (task, result?) {
-                (Task::Threshold(c, s), Done::Threshold(threshold)) => laws.push(Law {
-                    controller: *c,
+                (Task::Threshold(c, s), Done::Threshold((threshold, limit))) => laws.push(Law {
+                    controller: (*c).clone(),
                     stiffness: (*s).clone(),
                     threshold,
+                    limit,
                     scan: Vec::new(),
                 }),
                 (Task::Scan(..), Done::Scan(rate, row)) => laws
@@ -270,22 +314,29 @@ impl ForDof for Study<'_> {
 
 impl Sampling {
     /// The law at a stiffness set.
-    pub fn law(&self, controller: ControllerKind, set: &str) -> Option<&Law> {
+    pub fn law(&self, controller: impl Into<control::Law>, set: &str) -> Option<&Law> {
+        let controller = controller.into();
         self.laws
             .iter()
-            .find(|l| l.controller == controller && l.stiffness.name == set)
+            .find(|l| l.controller.name() == controller.name() && l.stiffness.name == set)
     }
 
     /// Writes `sampling.png`, `sampling.md` and `sampling.csv` into the study's folder.
     pub fn write(&self, setup: &Setup) -> Result<Vec<PathBuf>, StudyError> {
         let o = &self.options;
-        let mut thresholds =
-            Table::new(&["controller", "equation", "K", "lowest converging rate (Hz)"]);
+        let mut thresholds = Table::new(&[
+            "controller",
+            "equation",
+            "K",
+            "limit on final |q̃1| (rad)",
+            "lowest converging rate (Hz)",
+        ]);
         for l in &self.laws {
             thresholds.push(vec![
                 l.controller.name().into(),
                 l.controller.equation().into(),
                 figures::diag(&l.stiffness.stiffness),
+                sci(l.limit),
                 l.threshold.describe(),
             ]);
         }
@@ -320,7 +371,7 @@ impl Sampling {
                 "# Sampled-data control: the lowest zero-order-hold rate\n\n\
                  Each law under a zero-order hold at the control rate, plant by RK4 in steps of at most 1 ms, \
                  {} s from arm.md's start. Converged: the run completes within the divergence bounds and its final \
-                 |q̃1| ≤ {} rad. Bisection on log(rate) over {} … {} Hz, {} steps.\n\n\
+                 |q̃1| ≤ the law's limit: {} rad, or twice its final |q̃1| in continuous time where that is larger. Bisection on log(rate) over {} … {} Hz, {} steps.\n\n\
                  ## Lowest converging rate\n\n{}\n## Tracking error against the rate\n\n{}",
                 o.duration,
                 o.tolerance,
