@@ -6,7 +6,7 @@
 //! evaluated with num-dual's dual numbers. Engines, logging and metrics stay `f64`.
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::{Dual2_64, DualNum};
+use num_dual::{Dual2, Dual2_64, DualNum};
 
 /// A scalar the robot dynamics can be evaluated with: `f64` or any (nested) num-dual
 /// number over `f64`.
@@ -33,16 +33,21 @@ pub fn mat_vec<T: Real, const N: usize>(a: &SMatrix<T, N, N>, v: &SVector<T, N>)
 
 /// A vector-valued signal with its first two time derivatives, seeded as num-dual's
 /// `Dual2` (whose second slot is the second derivative itself, not f''/2).
-pub fn time_jet<const N: usize>(
-    value: &SVector<f64, N>,
-    first: &SVector<f64, N>,
-    second: &SVector<f64, N>,
-) -> SVector<Dual2_64, N> {
-    SVector::from_fn(|i, _| Dual2_64::new(value[i], first[i], second[i]))
+pub fn time_jet<T: Real, const N: usize>(
+    value: &SVector<T, N>,
+    first: &SVector<T, N>,
+    second: &SVector<T, N>,
+) -> SVector<Dual2<T>, N> {
+    SVector::from_fn(|i, _| Dual2::new(value[i], first[i], second[i]))
+}
+
+/// Lifts an `f64` time jet to the jets over any scalar.
+pub fn lift_jet<T: Real, const N: usize>(v: &SVector<Dual2_64, N>) -> SVector<Dual2<T>, N> {
+    v.map(|x| Dual2::new(T::from(x.re), T::from(x.v1), T::from(x.v2)))
 }
 
 /// Splits a `Dual2` vector into (value, d/dt, d²/dt²).
-pub fn split_jet<const N: usize>(v: &SVector<Dual2_64, N>) -> [SVector<f64, N>; 3] {
+pub fn split_jet<T: Real, const N: usize>(v: &SVector<Dual2<T>, N>) -> [SVector<T, N>; 3] {
     [v.map(|x| x.re), v.map(|x| x.v1), v.map(|x| x.v2)]
 }
 

@@ -5,7 +5,7 @@ use nalgebra::SVector;
 
 use flexjoint::control::{Controller, ControllerKind, Output, Signals};
 use flexjoint::engine::continuous::{
-    Ending, Integrator, Method, RADAU_CAPACITY, STIFFNESS_INDEX_LIMIT, integrate,
+    Ending, Integrator, Method, RADAU_CAPACITY, STIFFNESS_INDEX_LIMIT, integrate, jacobian,
 };
 use flexjoint::experiment::Scenario;
 use flexjoint::reference::{Jet, Reference};
@@ -50,32 +50,38 @@ fn stiff(k: f64) -> (FlexibleJointRobot<2>, flexjoint::control::Gains<2>) {
 }
 
 /// Dormand–Prince and Radau IIA agree to 1e-6 (relative to the largest entry) on every
-/// flexible law, the adaptive one (45 entries, Radau's 64-entry padding) included, at
-/// K = diag(400, 450) over 2 s, and on all but (25) at 100 times that over 0.5 s, at
-/// rtol 1e-11. Before
-/// Radau got per-entry tolerances its requested rtol ended near 1e-3 and the gap was
-/// ~1e-4.
+/// flexible law at K = diag(400, 450) over 0.2 s, the adaptive law (45 entries, the
+/// 64-entry array) at K = diag(1, 4), and all but (25) at 100 times diag(400, 450) over
+/// 0.05 s, at rtol 1e-11. Before Radau got per-entry tolerances its requested rtol ended
+/// near 1e-3 and the gap was ~1e-4. (The full horizons are the continuity sweep's, in
+/// `flexjoint paper`.)
 #[test]
 fn explicit_and_implicit_methods_agree_where_both_complete() {
-    for (k, duration) in [(1.0, 2.0), (100.0, 0.5)] {
-        let (robot, gains) = stiff(k);
-        let laws: Vec<ControllerKind> = match k {
-            1.0 => FLEXIBLE
-                .into_iter()
-                .chain([ControllerKind::AdaptiveBackstepping])
-                .collect(),
+    let cases = [
+        (SET_B, FLEXIBLE.to_vec(), 0.2),
+        (
+            crate::util::SET_A,
+            vec![ControllerKind::AdaptiveBackstepping],
+            0.2,
+        ),
+        (
+            [SET_B[0] * 100.0, SET_B[1] * 100.0],
             // (25) at 100 K₀ has a nearly undamped mode at ~6e5 1/s: too long a test.
-            _ => FLEXIBLE
+            FLEXIBLE
                 .into_iter()
                 .filter(|c| *c != ControllerKind::Backstepping)
                 .collect(),
-        };
+            0.05,
+        ),
+    ];
+    for (stiffness, laws, duration) in cases {
+        let (robot, gains) = arm2(&stiffness, Plane::Horizontal);
         for law in laws {
             let scenario = continuous(&robot, &gains, law, duration, 1000.0);
             let gap = trajectory_gap(&scenario, Method::Radau5, Method::Dop853);
             assert!(
                 gap <= 1e-6,
-                "{} at k = {k}: Radau and Dormand–Prince differ by {gap:e}",
+                "{} at K = {stiffness:?}: Radau and Dormand–Prince differ by {gap:e}",
                 law.equation()
             );
         }
@@ -181,4 +187,72 @@ fn radau_damps_an_undamped_fast_mode_by_a_tolerance_sized_amount() {
         (-1e-3..-1e-5).contains(&implicit),
         "Radau at rtol 1e-7: H(T)/H(0) − 1 = {implicit:e}"
     );
+}
+
+/// ∂ẏ/∂y of the closed loop by automatic differentiation equals central differences to
+/// 1e-6 of each row's largest entry, for every law with a dual form (all built-ins but
+/// the adaptive one) at both stiffness sets, off the reference with moving links and
+/// motors; the adaptive law falls back to forward differences, the documented default.
+#[test]
+fn the_jacobian_by_automatic_differentiation_matches_central_differences() {
+    for stiffness in [crate::util::SET_A, SET_B] {
+        let (robot, gains) = arm2(&stiffness, Plane::Vertical);
+        let reference = Reference::paper();
+        let t = 0.3;
+        let mut x = Scenario::paper_start(&robot, &reference);
+        x.dq1 = SVector::from([0.4, -0.7]);
+        x.q2 += SVector::from([0.02, -0.01]);
+        x.dq2 = SVector::from([-0.3, 0.9]);
+        for law in ControllerKind::ALL {
+            let controller = law.build(&robot, &gains);
+            let rigid = robot.rigid();
+            let plant: &dyn Plant<2> = if law.is_rigid() { &rigid } else { &robot };
+            let nz = controller.state_len();
+            let mut z = vec![0.0; nz];
+            controller.initial_state(&mut z);
+            for (i, v) in z.iter_mut().enumerate() {
+                *v += 0.01 * (i as f64 + 1.0).sin();
+            }
+            let ad = jacobian(plant, controller.as_ref(), &reference, t, &x, &z);
+            if law == ControllerKind::AdaptiveBackstepping {
+                assert!(!ad.exact, "the adaptive law has no dual form");
+                continue;
+            }
+            assert!(ad.exact, "{} has a dual form", law.name());
+            let len = 4 * 2 + nz + 1;
+            let flow = |y: &[f64]| -> Vec<f64> {
+                let x = State::<2>::read_from(y);
+                let mut dz = vec![0.0; nz];
+                let out = controller.control(&reference.jet(t), &x, &y[8..8 + nz], &mut dz);
+                let mut dy = vec![0.0; 8];
+                plant.derivative(&x, &out.u).write_to(&mut dy);
+                dy.extend(dz);
+                dy.push(out.signals.lyapunov_rate);
+                dy
+            };
+            let mut y = vec![0.0; len];
+            x.write_to(&mut y);
+            y[8..8 + nz].copy_from_slice(&z);
+            for col in 0..len {
+                let h = 1e-5 * y[col].abs().max(1.0);
+                let (mut plus, mut minus) = (y.clone(), y.clone());
+                plus[col] += h;
+                minus[col] -= h;
+                let (fp, fm) = (flow(&plus), flow(&minus));
+                for row in 0..len {
+                    let central = (fp[row] - fm[row]) / (2.0 * h);
+                    let scale = (0..len)
+                        .map(|k| ad.matrix[(row, k)].abs())
+                        .fold(1e-9, f64::max);
+                    let gap = (ad.matrix[(row, col)] - central).abs() / scale;
+                    assert!(
+                        gap <= 1e-6,
+                        "{} at K = {stiffness:?}: ∂ẏ{row}/∂y{col} = {} by AD, {central} by central differences ({gap:e} of the row)",
+                        law.name(),
+                        ad.matrix[(row, col)]
+                    );
+                }
+            }
+        }
+    }
 }

@@ -15,9 +15,10 @@
 use nalgebra::SVector;
 
 use super::rigid::{RigidPart, weighted};
-use super::{Controller, Gains, Output, RigidGains, Signals};
+use super::{Gains, Generic, Output, RigidGains, Signals};
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
+use crate::scalar::{Real, lift};
 
 /// Which of the two laws.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -55,27 +56,36 @@ impl<const N: usize> Backstepping<N> {
     }
 }
 
-impl<const N: usize> Controller<N> for Backstepping<N> {
-    fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+impl<const N: usize> Generic<N> for Backstepping<N> {
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        _: &[T],
+        _: &mut [T],
+    ) -> Output<N, T> {
         let r = RigidPart::new(&self.model, &self.rigid, reference, x);
         let (j, stiffness) = (&self.model.rotor_inertia, &self.model.stiffness);
         let c = self.c;
-        let k = match self.variant {
+        let k = lift::<T, N>(&match self.variant {
             Variant::Paper => *stiffness,
             Variant::Robust => SVector::repeat(1.0),
-        };
+        });
         let q2d = r.motor_reference([&x.q1, &x.dq1, &r.a1], stiffness);
         let e = x.q2 - q2d[0];
         let de = x.dq2 - q2d[1];
         let [s1, ds1, _] = r.s1;
-        let v = q2d[2] - de * (2.0 * c) - e * (1.0 + c * c) - k.component_mul(&(ds1 + s1 * c));
-        let e2 = de + k.component_mul(&s1) + e * c;
+        let v = q2d[2]
+            - de * T::from(2.0 * c)
+            - e * T::from(1.0 + c * c)
+            - k.component_mul(&(ds1 + s1 * T::from(c)));
+        let e2 = de + k.component_mul(&s1) + e * T::from(c);
         let weight = match self.variant {
             Variant::Paper => SVector::repeat(1.0),
             Variant::Robust => *stiffness,
         };
         Output {
-            u: self.model.spring_torque(x) + j.component_mul(&v),
+            u: self.model.spring_torque(x) + lift::<T, N>(j).component_mul(&v),
             signals: Signals {
                 q1_error: r.q1_error[0],
                 s1,
@@ -84,11 +94,9 @@ impl<const N: usize> Controller<N> for Backstepping<N> {
                 s2: None,
                 e2: Some(e2),
                 lyapunov: r.v_r
-                    + 0.5 * weighted(&e, &weight, &e)
-                    + 0.5 * weighted(&e2, &weight, &e2),
+                    + (weighted(&e, &weight, &e) + weighted(&e2, &weight, &e2)) * T::from(0.5),
                 lyapunov_rate: r.v_r_rate
-                    - c * weighted(&e, &weight, &e)
-                    - c * weighted(&e2, &weight, &e2),
+                    - (weighted(&e, &weight, &e) + weighted(&e2, &weight, &e2)) * T::from(c),
             },
         }
     }

@@ -2,9 +2,10 @@
 //! perturbation of the rigid one (Spong 1987; Ghorbel & Spong 1992).
 
 use super::rigid::SlotineLi;
-use super::{CompositeGains, Controller, Gains, Output};
+use super::{CompositeGains, Gains, Generic, Output};
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
+use crate::scalar::{Real, lift};
 
 /// u = u_s + K_v (q̇1 − q̇2): the slow control u_s is the rigid Slotine–Li law of the
 /// baseline (inertia D + J, Λ = Λ1, B = B1 + B2), the fast control damps the joint
@@ -41,13 +42,19 @@ impl<const N: usize> Composite<N> {
     }
 }
 
-impl<const N: usize> Controller<N> for Composite<N> {
-    fn control(&self, reference: &Jet<N>, x: &State<N>, z: &[f64], z_dot: &mut [f64]) -> Output<N> {
-        let slow = self.slow.control(reference, x, z, z_dot);
-        let kv = &self.gains.damping;
+impl<const N: usize> Generic<N> for Composite<N> {
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        z: &[T],
+        z_dot: &mut [T],
+    ) -> Output<N, T> {
+        let slow = self.slow.output(reference, x, z, z_dot);
+        let kv = lift::<T, N>(&self.gains.damping);
         let deflection_rate = x.dq2 - x.dq1;
         let u = slow.u - kv.component_mul(&deflection_rate);
-        let j = &self.model.rotor_inertia;
+        let j = lift::<T, N>(&self.model.rotor_inertia);
         let deflection_acceleration =
             self.model.motor_acceleration(x, &u) - self.model.link_acceleration(x);
         let w = j.component_mul(&deflection_acceleration) + kv.component_mul(&deflection_rate);

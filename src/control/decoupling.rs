@@ -3,9 +3,10 @@
 use nalgebra::SVector;
 
 use super::rigid::{RigidPart, weighted};
-use super::{Controller, DecouplingGains, Gains, Output, RigidGains, Signals};
+use super::{DecouplingGains, Gains, Generic, Output, RigidGains, Signals};
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
+use crate::scalar::{Real, lift};
 
 /// Eq. (24): q2d = q1 + K⁻¹u_R, u = J q̈2d − K1 q̃2 − K2 q̃̇2 + K(q2 − q1).
 ///
@@ -45,26 +46,32 @@ impl<const N: usize> Decoupling<N> {
 
     /// The motor-error part ½ zᵀPz of V_DB, z = (q̃2, q̃̇2); it decreases monotonically
     /// (d/dt = −½|z|²) whatever the links do.
-    pub fn motor_energy(&self, e: &SVector<f64, N>, de: &SVector<f64, N>) -> f64 {
-        (0..N)
-            .map(|i| {
-                let [p11, p12, p22] = self.lyapunov[i];
-                0.5 * (p11 * e[i] * e[i] + 2.0 * p12 * e[i] * de[i] + p22 * de[i] * de[i])
-            })
-            .sum()
+    pub fn motor_energy<T: Real>(&self, e: &SVector<T, N>, de: &SVector<T, N>) -> T {
+        let mut sum = T::zero();
+        for i in 0..N {
+            let [p11, p12, p22] = self.lyapunov[i];
+            sum += (e[i] * e[i] * p11 + e[i] * de[i] * (2.0 * p12) + de[i] * de[i] * p22) * 0.5;
+        }
+        sum
     }
 }
 
-impl<const N: usize> Controller<N> for Decoupling<N> {
-    fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+impl<const N: usize> Generic<N> for Decoupling<N> {
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        _: &[T],
+        _: &mut [T],
+    ) -> Output<N, T> {
         let r = RigidPart::new(&self.model, &self.rigid, reference, x);
         let (j, k) = (&self.model.rotor_inertia, &self.model.stiffness);
         let q2d = r.motor_reference([&x.q1, &x.dq1, &r.a1], k);
         let e = x.q2 - q2d[0];
         let de = x.dq2 - q2d[1];
-        let u = j.component_mul(&q2d[2])
-            - self.gains.k1.component_mul(&e)
-            - self.gains.k2.component_mul(&de)
+        let u = lift::<T, N>(j).component_mul(&q2d[2])
+            - lift::<T, N>(&self.gains.k1).component_mul(&e)
+            - lift::<T, N>(&self.gains.k2).component_mul(&de)
             + self.model.spring_torque(x);
         Output {
             u,
@@ -77,7 +84,7 @@ impl<const N: usize> Controller<N> for Decoupling<N> {
                 e2: None,
                 lyapunov: r.v_r + self.motor_energy(&e, &de),
                 lyapunov_rate: r.v_r_rate + weighted(&r.s1[0], k, &e)
-                    - 0.5 * (e.norm_squared() + de.norm_squared()),
+                    - (e.dot(&e) + de.dot(&de)) * T::from(0.5),
             },
         }
     }

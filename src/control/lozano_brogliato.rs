@@ -3,9 +3,10 @@
 use nalgebra::SVector;
 
 use super::rigid::{RigidPart, weighted};
-use super::{Controller, Gains, Output, PassivityGains, RigidGains, Signals};
+use super::{Gains, Generic, Output, PassivityGains, RigidGains, Signals};
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
+use crate::scalar::{Real, lift};
 
 /// Eq. (27), with the filter p(pI + Λ2)⁻¹ of (21) written as a state-space system with
 /// internal state z = (z1, z2), both zero at t = 0:
@@ -41,32 +42,43 @@ impl<const N: usize> LozanoBrogliato<N> {
     }
 }
 
-impl<const N: usize> Controller<N> for LozanoBrogliato<N> {
+impl<const N: usize> Generic<N> for LozanoBrogliato<N> {
     fn state_len(&self) -> usize {
         2 * N
     }
 
-    fn control(&self, reference: &Jet<N>, x: &State<N>, z: &[f64], z_dot: &mut [f64]) -> Output<N> {
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        z: &[T],
+        z_dot: &mut [T],
+    ) -> Output<N, T> {
         let r = RigidPart::new(&self.model, &self.rigid, reference, x);
         let (j, k) = (&self.model.rotor_inertia, &self.model.stiffness);
-        let (lambda1, lambda2) = (&self.rigid.lambda, &self.gains.lambda);
-        let z1 = SVector::<f64, N>::from_column_slice(&z[..N]);
-        let z2 = SVector::<f64, N>::from_column_slice(&z[N..]);
+        let (lambda1, lambda2) = (
+            lift::<T, N>(&self.rigid.lambda),
+            lift::<T, N>(&self.gains.lambda),
+        );
+        let k_t = lift::<T, N>(k);
+        let z1 = SVector::<T, N>::from_column_slice(&z[..N]);
+        let z2 = SVector::<T, N>::from_column_slice(&z[N..]);
         let [e1, de1, _] = r.q1_error;
-        let [q1d, dq1d, ddq1d] = [&reference.d[0], &reference.d[1], &reference.d[2]];
+        let [q1d, dq1d, ddq1d, _, _] = reference.d.map(|d| lift::<T, N>(&d));
 
-        let q2d = q1d - z1 + z2 + r.u_r[0].component_div(k);
+        let q2d = q1d - z1 + z2 + r.u_r[0].component_div(&k_t);
         let e = x.q2 - q2d;
         let dq2d = dq1d - lambda1.component_mul(&e1)
             + lambda2.component_mul(&e)
-            + r.u_r[1].component_div(k);
+            + r.u_r[1].component_div(&k_t);
         let de = x.dq2 - dq2d;
         let ddq2d = ddq1d - lambda1.component_mul(&de1)
             + lambda2.component_mul(&de)
-            + r.u_r[2].component_div(k);
+            + r.u_r[2].component_div(&k_t);
         let s2 = de + lambda2.component_mul(&e);
         let ddq2r = ddq2d - lambda2.component_mul(&de);
-        let u = j.component_mul(&ddq2r) + r.u_r[0] - self.gains.damping.component_mul(&s2);
+        let u = lift::<T, N>(j).component_mul(&ddq2r) + r.u_r[0]
+            - lift::<T, N>(&self.gains.damping).component_mul(&s2);
 
         z_dot[..N].copy_from_slice(lambda1.component_mul(&e1).as_slice());
         z_dot[N..].copy_from_slice(lambda2.component_mul(&e).as_slice());
@@ -85,8 +97,7 @@ impl<const N: usize> Controller<N> for LozanoBrogliato<N> {
                 s2: Some(s2),
                 e2: Some(passivity_error),
                 lyapunov: r.s1_energy
-                    + 0.5 * weighted(&s2, j, &s2)
-                    + 0.5 * weighted(&spring, k, &spring),
+                    + (weighted(&s2, j, &s2) + weighted(&spring, k, &spring)) * T::from(0.5),
                 lyapunov_rate: -weighted(&s1, &self.rigid.damping, &s1)
                     - weighted(&s2, &self.gains.damping, &s2),
             },

@@ -22,8 +22,10 @@ pub mod passivity;
 pub mod rigid;
 
 use nalgebra::SVector;
+use num_dual::Dual64;
 
 use crate::reference::Jet;
+use crate::scalar::Real;
 use crate::robot::{FlexibleJointRobot, State};
 pub use gains::{
     AdaptiveGains, CompositeGains, DecouplingGains, Gains, PassivityGains, RegulationGains,
@@ -185,37 +187,38 @@ impl ControllerKind {
     }
 }
 
-/// What a law reports besides its torque, for logging and for the theorem tests.
+/// What a law reports besides its torque, for logging and for the theorem tests (over
+/// `f64`, or over dual numbers inside the closed loop's exact Jacobian).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Signals<const N: usize> {
+pub struct Signals<const N: usize, T: nalgebra::Scalar = f64> {
     /// q̃1 = q1 − q1d, rad.
-    pub q1_error: SVector<f64, N>,
+    pub q1_error: SVector<T, N>,
     /// s1 = q̃̇1 + Λ1 q̃1 (7), rad/s.
-    pub s1: SVector<f64, N>,
+    pub s1: SVector<T, N>,
     /// u_R (9): the Slotine–Li torque of the rigid part, N·m (zero for the set-point
     /// laws, which have none).
-    pub u_r: SVector<f64, N>,
+    pub u_r: SVector<T, N>,
     /// The motor reference q2d and its first two derivatives (rad, rad/s, rad/s²);
     /// `None` for the rigid law.
-    pub q2d: Option<[SVector<f64, N>; 3]>,
+    pub q2d: Option<[SVector<T, N>; 3]>,
     /// s2 = q̃̇2 + Λ2 q̃2 of (27), (28).
-    pub s2: Option<SVector<f64, N>>,
+    pub s2: Option<SVector<T, N>>,
     /// e2: the backstepping error q̃̇2 + k s1 + c q̃2 of (25), (26); for (27) the
     /// passivity error q2 − q2r.
-    pub e2: Option<SVector<f64, N>>,
+    pub e2: Option<SVector<T, N>>,
     /// The law's Lyapunov or energy function (see each law).
-    pub lyapunov: f64,
+    pub lyapunov: T,
     /// Its time derivative by the formula the paper states, valid on the nominal model.
-    pub lyapunov_rate: f64,
+    pub lyapunov_rate: T,
 }
 
 /// A law's output at one instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Output<const N: usize> {
+pub struct Output<const N: usize, T: nalgebra::Scalar = f64> {
     /// Motor torque u, N·m.
-    pub u: SVector<f64, N>,
+    pub u: SVector<T, N>,
     /// Internal signals.
-    pub signals: Signals<N>,
+    pub signals: Signals<N, T>,
 }
 
 /// A tracking controller for the flexible-joint (or, for the baseline, rigid) robot.
@@ -240,5 +243,58 @@ pub trait Controller<const N: usize>: Send + Sync {
     /// this crate, which always answer.
     fn fault(&self) -> Option<String> {
         None
+    }
+
+    /// [`Controller::control`] over forward-mode dual numbers (every entry's derivative
+    /// part is its directional derivative along the seeds of `x` and `z`), for the
+    /// closed loop's exact Jacobian in continuous time. `None` (the default) for a law
+    /// written over `f64` only, such as the user's own and external ones: the implicit
+    /// method then takes the Jacobian by forward differences.
+    fn control_dual(
+        &self,
+        _reference: &Jet<N>,
+        _x: &State<N, Dual64>,
+        _z: &[Dual64],
+        _z_dot: &mut [Dual64],
+    ) -> Option<Output<N, Dual64>> {
+        None
+    }
+}
+
+/// A law written once over any scalar: [`Controller`] follows, its torque over `f64`
+/// and its exact derivatives over dual numbers from the same code.
+pub trait Generic<const N: usize>: Send + Sync {
+    /// [`Controller::state_len`].
+    fn state_len(&self) -> usize {
+        0
+    }
+
+    /// [`Controller::control`] over the scalar `T`.
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        z: &[T],
+        z_dot: &mut [T],
+    ) -> Output<N, T>;
+}
+
+impl<const N: usize, L: Generic<N>> Controller<N> for L {
+    fn state_len(&self) -> usize {
+        Generic::state_len(self)
+    }
+
+    fn control(&self, reference: &Jet<N>, x: &State<N>, z: &[f64], z_dot: &mut [f64]) -> Output<N> {
+        self.output(reference, x, z, z_dot)
+    }
+
+    fn control_dual(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, Dual64>,
+        z: &[Dual64],
+        z_dot: &mut [Dual64],
+    ) -> Option<Output<N, Dual64>> {
+        Some(self.output(reference, x, z, z_dot))
     }
 }

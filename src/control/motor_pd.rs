@@ -3,13 +3,13 @@
 //! Hirzinger 2007), one law with the torque feedback as its variant.
 
 use nalgebra::SVector;
-use num_dual::Dual64;
+use num_dual::Dual;
 
 use super::rigid::weighted;
-use super::{Controller, Gains, Output, RegulationGains, Signals};
+use super::{Gains, Generic, Output, RegulationGains, Signals};
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
-use crate::scalar::{Real, lift};
+use crate::scalar::{Real, lift, mat_vec};
 
 /// Which of the two laws.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -82,12 +82,11 @@ impl<const N: usize> MotorPd<N> {
 
     /// The terms of V that depend on the set point, ½ (q2 − q̄2)ᵀKp(q2 − q̄2) −
     /// q2ᵀg(q1d) − V*(q1d), for any scalar: on a dual q1d they give their time derivative.
-    fn set_point_energy<T: Real>(&self, q2: &SVector<f64, N>, q1d: &SVector<T, N>) -> T {
+    fn set_point_energy<T: Real>(&self, q2: &SVector<T, N>, q1d: &SVector<T, N>) -> T {
         let (g, q2bar) = self.set_point(q1d);
         let deflection = q2bar - q1d;
         let k = lift::<T, N>(&self.model.stiffness);
         let kp = lift::<T, N>(&self.gains.stiffness);
-        let q2 = lift::<T, N>(q2);
         let e = q2 - q2bar;
         let half = T::from(0.5);
         let rest = deflection.component_mul(&k).dot(&deflection) * half
@@ -100,39 +99,49 @@ impl<const N: usize> MotorPd<N> {
     }
 }
 
-impl<const N: usize> Controller<N> for MotorPd<N> {
-    fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+impl<const N: usize> Generic<N> for MotorPd<N> {
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        _: &[T],
+        _: &mut [T],
+    ) -> Output<N, T> {
         let m = &self.model;
-        let q1d =
-            SVector::<Dual64, N>::from_fn(|i, _| Dual64::new(reference.d[0][i], reference.d[1][i]));
+        // q1d with its time derivative, for q̄̇2 and the time derivative of the set-point terms.
+        let q1d = SVector::<Dual<T>, N>::from_fn(|i, _| {
+            Dual::new(T::from(reference.d[0][i]), T::from(reference.d[1][i]))
+        });
         let (g, q2bar) = self.set_point(&q1d);
         let (g, q2bar, dq2bar) = (g.map(|v| v.re), q2bar.map(|v| v.re), q2bar.map(|v| v.eps));
         let (k, j, jt) = (&m.stiffness, &m.rotor_inertia, &self.shaped_inertia);
-        let (kp, kd) = (&self.gains.stiffness, &self.gains.damping);
-        let u_m = kp.component_mul(&(q2bar - x.q2)) - kd.component_mul(&x.dq2) + g;
+        let (kp, kd) = (lift::<T, N>(&self.gains.stiffness), &self.gains.damping);
+        let u_m = kp.component_mul(&(q2bar - x.q2)) - lift::<T, N>(kd).component_mul(&x.dq2) + g;
         let tau = m.spring_torque(x);
         // J J_θ⁻¹ u_m + (I − J J_θ⁻¹) τ; equal to u_m when J_θ = J.
         let scale = j.component_div(jt);
-        let u = scale.component_mul(&u_m) + (SVector::repeat(1.0) - scale).component_mul(&tau);
+        let u = lift::<T, N>(&scale).component_mul(&u_m)
+            + lift::<T, N>(&(SVector::repeat(1.0) - scale)).component_mul(&tau);
 
         let pose = m.chain.pose(&x.q1);
         let d = m.chain.mass_matrix_crba(&pose);
         let spring = x.q1 - x.q2;
-        let set_point = self.set_point_energy(&x.q2, &q1d);
-        let q1_error = x.q1 - reference.d[0];
-        let q1_error_rate = x.dq1 - reference.d[1];
+        let set_point = self.set_point_energy(&x.q2.map(Dual::from_re), &q1d);
+        let q1_error = x.q1 - lift(&reference.d[0]);
+        let q1_error_rate = x.dq1 - lift(&reference.d[1]);
         Output {
             u,
             signals: Signals {
                 q1_error,
-                s1: q1_error_rate + self.lambda.component_mul(&q1_error),
+                s1: q1_error_rate + lift::<T, N>(&self.lambda).component_mul(&q1_error),
                 u_r: SVector::zeros(),
                 q2d: Some([q2bar, dq2bar, SVector::zeros()]),
                 s2: None,
                 e2: None,
-                lyapunov: 0.5 * x.dq1.dot(&(d * x.dq1))
-                    + 0.5 * weighted(&x.dq2, jt, &x.dq2)
-                    + 0.5 * weighted(&spring, k, &spring)
+                lyapunov: (x.dq1.dot(&mat_vec(&d, &x.dq1))
+                    + weighted(&x.dq2, jt, &x.dq2)
+                    + weighted(&spring, k, &spring))
+                    * T::from(0.5)
                     + m.chain.potential_energy(&pose)
                     + set_point.re,
                 lyapunov_rate: -weighted(&x.dq2, kd, &x.dq2) + set_point.eps,

@@ -1,9 +1,10 @@
 //! The modified (static) passivity-based law, eqs. (23), (28).
 
 use super::rigid::{RigidPart, weighted};
-use super::{Controller, Gains, Output, PassivityGains, RigidGains, Signals};
+use super::{Gains, Generic, Output, PassivityGains, RigidGains, Signals};
 use crate::reference::Jet;
 use crate::robot::{FlexibleJointRobot, State};
+use crate::scalar::{Real, lift};
 
 /// Eq. (28):
 ///
@@ -36,18 +37,26 @@ impl<const N: usize> Passivity<N> {
     }
 }
 
-impl<const N: usize> Controller<N> for Passivity<N> {
-    fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+impl<const N: usize> Generic<N> for Passivity<N> {
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        _: &[T],
+        _: &mut [T],
+    ) -> Output<N, T> {
         let r = RigidPart::new(&self.model, &self.rigid, reference, x);
         let (j, k) = (&self.model.rotor_inertia, &self.model.stiffness);
         let (lambda, b2) = (&self.gains.lambda, &self.gains.damping);
-        let q2d = r.motor_reference([&reference.d[0], &reference.d[1], &reference.d[2]], k);
+        let q1d = reference.d.map(|d| lift::<T, N>(&d));
+        let q2d = r.motor_reference([&q1d[0], &q1d[1], &q1d[2]], k);
         let e = x.q2 - q2d[0];
         let de = x.dq2 - q2d[1];
-        let s2 = de + lambda.component_mul(&e);
-        let ddq2r = q2d[2] - lambda.component_mul(&de);
+        let s2 = de + lift::<T, N>(lambda).component_mul(&e);
+        let ddq2r = q2d[2] - lift::<T, N>(lambda).component_mul(&de);
         // K (q2d − q1d) = u_R exactly.
-        let u = j.component_mul(&ddq2r) + r.u_r[0] - b2.component_mul(&s2);
+        let u = lift::<T, N>(j).component_mul(&ddq2r) + r.u_r[0]
+            - lift::<T, N>(b2).component_mul(&s2);
         let e1 = r.q1_error[0];
         let spring = e1 - e;
         let lambda_b2 = lambda.component_mul(b2);
@@ -61,8 +70,7 @@ impl<const N: usize> Controller<N> for Passivity<N> {
                 s2: Some(s2),
                 e2: None,
                 lyapunov: r.v_r
-                    + 0.5 * weighted(&s2, j, &s2)
-                    + 0.5 * weighted(&spring, k, &spring)
+                    + (weighted(&s2, j, &s2) + weighted(&spring, k, &spring)) * T::from(0.5)
                     + weighted(&e, &lambda_b2, &e),
                 lyapunov_rate: r.v_r_rate
                     - weighted(&de, b2, &de)

@@ -3,11 +3,11 @@
 
 use nalgebra::SVector;
 
-use super::{Controller, Gains, Output, RigidGains, Signals};
+use super::{Gains, Generic, Output, RigidGains, Signals};
 use crate::reference::Jet;
 use crate::robot::dynamics::Pose;
 use crate::robot::{Chain, FlexibleJointRobot, LinkMotion, State};
-use crate::scalar::{Real, lift, split_jet, time_jet};
+use crate::scalar::{Real, lift, lift_jet, mat_vec, split_jet, time_jet};
 
 /// The Slotine–Li terms at one instant, for any scalar.
 #[derive(Clone, Copy, Debug)]
@@ -52,34 +52,34 @@ pub fn slotine_li<T: Real, const N: usize>(
 
 /// The rigid part along the flexible-joint flow: the Slotine–Li terms with their first
 /// two total time derivatives (u̇_R uses a1, ü_R uses a1, j1 and q1d⁽⁴⁾), all computed
-/// from the state without differentiating a measurement.
+/// from the state without differentiating a measurement, for any scalar.
 #[derive(Clone, Copy, Debug)]
-pub struct RigidPart<const N: usize> {
+pub struct RigidPart<const N: usize, T: Real = f64> {
     /// a1 = q̈1 from the nominal model.
-    pub a1: SVector<f64, N>,
+    pub a1: SVector<T, N>,
     /// (q̃1, q̃̇1, q̃̈1).
-    pub q1_error: [SVector<f64, N>; 3],
+    pub q1_error: [SVector<T, N>; 3],
     /// (s1, ṡ1, s̈1).
-    pub s1: [SVector<f64, N>; 3],
+    pub s1: [SVector<T, N>; 3],
     /// (u_R, u̇_R, ü_R).
-    pub u_r: [SVector<f64, N>; 3],
+    pub u_r: [SVector<T, N>; 3],
     /// ½ s1ᵀD(q1)s1, the "kinetic energy" of s1.
-    pub s1_energy: f64,
+    pub s1_energy: T,
     /// V_R = ½ s1ᵀDs1 + q̃1ᵀΛ1B1q̃1.
-    pub v_r: f64,
+    pub v_r: T,
     /// V̇_R without its input term: −q̃̇1ᵀB1q̃̇1 − q̃1ᵀΛ1²B1q̃1 (V̇_R adds s1ᵀw along
     /// D ṡ1 + (C + B1) s1 = w).
-    pub v_r_rate: f64,
+    pub v_r_rate: T,
 }
 
-impl<const N: usize> RigidPart<N> {
+impl<const N: usize, T: Real> RigidPart<N, T> {
     /// Evaluates the rigid part on the nominal model `robot`.
     pub fn new(
         robot: &FlexibleJointRobot<N>,
         gains: &RigidGains<N>,
         reference: &Jet<N>,
-        x: &State<N>,
-    ) -> RigidPart<N> {
+        x: &State<N, T>,
+    ) -> RigidPart<N, T> {
         let LinkMotion { a1, j1, d } = robot.link_motion(x);
         let q1 = time_jet(&x.q1, &x.dq1, &a1);
         let terms = slotine_li(
@@ -88,15 +88,15 @@ impl<const N: usize> RigidPart<N> {
             gains,
             &time_jet(&x.dq1, &a1, &j1),
             [
-                &(q1 - reference.time_jet(0)),
-                &reference.time_jet(1),
-                &reference.time_jet(2),
+                &(q1 - lift_jet(&reference.time_jet(0))),
+                &lift_jet(&reference.time_jet(1)),
+                &lift_jet(&reference.time_jet(2)),
             ],
         );
         let q1_error = split_jet(&terms.q1_error);
         let s1 = split_jet(&terms.s1);
         let (e, de) = (q1_error[0], q1_error[1]);
-        let s1_energy = 0.5 * s1[0].dot(&(d * s1[0]));
+        let s1_energy = s1[0].dot(&mat_vec(&d, &s1[0])) * T::from(0.5);
         RigidPart {
             a1,
             q1_error,
@@ -115,27 +115,30 @@ impl<const N: usize> RigidPart<N> {
                 ),
         }
     }
-}
 
-impl<const N: usize> RigidPart<N> {
     /// q2d = base + K⁻¹ u_R with its first two derivatives, the motor reference (8) of
     /// (24)–(26) (base = q1) and of (28) (base = q1d). `base` holds (value, d/dt, d²/dt²).
     pub fn motor_reference(
         &self,
-        base: [&SVector<f64, N>; 3],
+        base: [&SVector<T, N>; 3],
         stiffness: &SVector<f64, N>,
-    ) -> [SVector<f64, N>; 3] {
-        std::array::from_fn(|k| base[k] + self.u_r[k].component_div(stiffness))
+    ) -> [SVector<T, N>; 3] {
+        let stiffness = lift::<T, N>(stiffness);
+        std::array::from_fn(|k| base[k] + self.u_r[k].component_div(&stiffness))
     }
 }
 
-/// aᵀ diag(w) b.
-pub(crate) fn weighted<const N: usize>(
-    a: &SVector<f64, N>,
+/// aᵀ diag(w) b, for any scalar.
+pub(crate) fn weighted<T: Real, const N: usize>(
+    a: &SVector<T, N>,
     w: &SVector<f64, N>,
-    b: &SVector<f64, N>,
-) -> f64 {
-    a.component_mul(w).dot(b)
+    b: &SVector<T, N>,
+) -> T {
+    let mut sum = T::zero();
+    for i in 0..N {
+        sum += a[i] * w[i] * b[i];
+    }
+    sum
 }
 
 /// Slotine–Li on the rigid robot (D + J) q̈ + C q̇ + g = u:
@@ -164,8 +167,14 @@ impl<const N: usize> SlotineLi<N> {
     }
 }
 
-impl<const N: usize> Controller<N> for SlotineLi<N> {
-    fn control(&self, reference: &Jet<N>, x: &State<N>, _: &[f64], _: &mut [f64]) -> Output<N> {
+impl<const N: usize> Generic<N> for SlotineLi<N> {
+    fn output<T: Real>(
+        &self,
+        reference: &Jet<N>,
+        x: &State<N, T>,
+        _: &[T],
+        _: &mut [T],
+    ) -> Output<N, T> {
         let chain = &self.model.chain;
         let pose = chain.pose(&x.q1);
         let t = slotine_li(
@@ -173,15 +182,20 @@ impl<const N: usize> Controller<N> for SlotineLi<N> {
             &pose,
             &self.gains,
             &x.dq1,
-            [&(x.q1 - reference.d[0]), &reference.d[1], &reference.d[2]],
+            [
+                &(x.q1 - lift(&reference.d[0])),
+                &lift(&reference.d[1]),
+                &lift(&reference.d[2]),
+            ],
         );
         let d = chain.mass_matrix_crba(&pose);
         let j = &self.model.rotor_inertia;
         let g = &self.gains;
         let (e, de) = (t.q1_error, t.q1_error_rate);
         let s = t.s1;
+        let half = T::from(0.5);
         Output {
-            u: t.u_r + j.component_mul(&t.ddq1r),
+            u: t.u_r + lift::<T, N>(j).component_mul(&t.ddq1r),
             signals: Signals {
                 q1_error: e,
                 s1: s,
@@ -189,8 +203,8 @@ impl<const N: usize> Controller<N> for SlotineLi<N> {
                 q2d: None,
                 s2: None,
                 e2: None,
-                lyapunov: 0.5 * s.dot(&(d * s))
-                    + 0.5 * weighted(&s, j, &s)
+                lyapunov: s.dot(&mat_vec(&d, &s)) * half
+                    + weighted(&s, j, &s) * half
                     + weighted(&e, &g.lambda.component_mul(&g.damping), &e),
                 lyapunov_rate: -weighted(&de, &g.damping, &de)
                     - weighted(

@@ -12,10 +12,13 @@
 //! loops of large stiffnesses, where an explicit method's step is bounded by the fastest
 //! mode even once that mode has decayed; [`Method::Auto`] picks one per run from the
 //! stiffness index ρ·T. The crate's Radau needed three workarounds (see [`radau`]). Its
-//! Jacobian is by forward differences: the laws are written over `f64` only, so
-//! num-dual cannot differentiate the closed loop through them. Radau damps what it
-//! steps over: an undamped fast mode loses energy in proportion to the tolerance
-//! (measured in the `integrators` tests).
+//! Jacobian is exact, by forward-mode automatic differentiation: the plant and every
+//! built-in law but the adaptive one are written once over any scalar
+//! ([`crate::control::Generic`]) and evaluated on num-dual's `Dual64`, one column per
+//! evaluation; a law over `f64` only (the adaptive one, the user's own and external
+//! ones) gets forward differences. Radau damps what it steps over: an undamped fast
+//! mode loses energy in proportion to the tolerance (measured in the `integrators`
+//! tests).
 
 use differential_equations::control::ControlFlag;
 use differential_equations::interpolate::Interpolation;
@@ -26,9 +29,10 @@ use differential_equations::solout::Solout;
 use differential_equations::solution::Solution;
 use differential_equations::traits::State as OdeState;
 use nalgebra::DMatrix;
+use num_dual::Dual64;
 
 use crate::control::Controller;
-use crate::reference::Reference;
+use crate::reference::{Jet, Reference};
 use crate::robot::{Plant, State};
 
 /// The adaptive method.
@@ -152,9 +156,57 @@ impl<const N: usize> ClosedLoop<'_, N> {
 }
 
 impl<const N: usize> ClosedLoop<'_, N> {
-    /// ∂ẏ/∂y over the entries in use, by forward differences (steps 1e-7·max(|y_i|, 1):
-    /// the loop's K-sized terms make smaller steps noisier).
-    fn jacobian(&self, t: f64, y: &[f64]) -> DMatrix<f64> {
+    /// ẏ over dual numbers: `false` if the law or the plant has no dual form.
+    fn rhs_dual(&self, jet: &Jet<N>, y: &[Dual64], dy: &mut [Dual64]) -> bool {
+        let x = State::<N, Dual64>::read_from(y);
+        let nz = self.controller.state_len();
+        let z = &y[4 * N..4 * N + nz];
+        let (x_dot, rest) = dy.split_at_mut(4 * N);
+        let (z_dot, w_dot) = rest.split_at_mut(nz);
+        let Some(out) = self.controller.control_dual(jet, &x, z, z_dot) else {
+            return false;
+        };
+        let Some(derivative) = self.plant.derivative_dual(&x, &out.u) else {
+            return false;
+        };
+        derivative.write_to(x_dot);
+        w_dot[0] = out.signals.lyapunov_rate;
+        true
+    }
+
+    /// ∂ẏ/∂y over the entries in use: exact where the law and the plant have dual forms
+    /// ([`Controller::control_dual`], [`Plant::derivative_dual`]), column j the
+    /// directional derivative of ẏ along e_j in one evaluation over `Dual64` (forward-mode
+    /// AD; the column of W is zero: nothing depends on it); by forward differences
+    /// otherwise.
+    fn jacobian(&self, t: f64, y: &[f64]) -> Jacobian {
+        let len = self.len;
+        let jet = self.reference.jet(t);
+        let mut seeded: Vec<Dual64> = y[..len].iter().map(|&v| Dual64::from_re(v)).collect();
+        let mut dy = vec![Dual64::from_re(0.0); len];
+        let mut matrix = DMatrix::<f64>::zeros(len, len);
+        for col in 0..len - 1 {
+            seeded[col].eps = 1.0;
+            if !self.rhs_dual(&jet, &seeded, &mut dy) {
+                return Jacobian {
+                    matrix: self.forward_differences(t, y),
+                    exact: false,
+                };
+            }
+            seeded[col].eps = 0.0;
+            for row in 0..len {
+                matrix[(row, col)] = dy[row].eps;
+            }
+        }
+        Jacobian {
+            matrix,
+            exact: true,
+        }
+    }
+
+    /// ∂ẏ/∂y by forward differences (steps 1e-7·max(|y_i|, 1): the loop's K-sized terms
+    /// make smaller steps noisier), for laws over `f64` only.
+    fn forward_differences(&self, t: f64, y: &[f64]) -> DMatrix<f64> {
         let len = self.len;
         let (mut base, mut plus) = (vec![0.0; len], vec![0.0; len]);
         self.rhs(t, &y[..len], &mut base);
@@ -185,7 +237,7 @@ where
     fn jacobian(&self, t: f64, y: &Y, j: &mut Matrix<f64>) {
         let mut kept = self.kept.borrow_mut();
         if kept.0.is_none() || kept.1 >= JACOBIAN_REUSE {
-            *kept = (Some(ClosedLoop::jacobian(self, t, y.as_ref())), 0);
+            *kept = (Some(ClosedLoop::jacobian(self, t, y.as_ref()).matrix), 0);
         }
         kept.1 += 1;
         let jacobian = kept.0.as_ref().expect("kept above");
@@ -278,17 +330,8 @@ pub fn integrate<const N: usize>(
     on_sample: &mut dyn FnMut(f64, &[f64]) -> bool,
     stopped: &dyn Fn() -> bool,
 ) -> Ending {
-    let len = 4 * N + z0.len() + 1;
-    let mut y0 = vec![0.0; len];
-    x0.write_to(&mut y0);
-    y0[4 * N..4 * N + z0.len()].copy_from_slice(z0);
-    let system = ClosedLoop {
-        plant,
-        controller,
-        reference,
-        len,
-        kept: Default::default(),
-    };
+    let (system, y0) = ClosedLoop::at(plant, controller, reference, x0, z0);
+    let len = y0.len();
     let mut grid = Grid {
         period,
         steps,
@@ -425,6 +468,7 @@ impl<const N: usize> ClosedLoop<'_, N> {
     /// The spectral radius of [`ClosedLoop::jacobian`] at (t, y), 1/s.
     fn spectral_radius(&self, t: f64, y: &[f64]) -> f64 {
         self.jacobian(t, y)
+            .matrix
             .complex_eigenvalues()
             .iter()
             .map(|l| l.norm())
@@ -432,9 +476,33 @@ impl<const N: usize> ClosedLoop<'_, N> {
     }
 }
 
+/// ∂ẏ/∂y of the closed loop y = (x, z, W) at time `t`, and whether it is exact.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Jacobian {
+    /// The matrix, (4n + controller state + 1)².
+    pub matrix: DMatrix<f64>,
+    /// True if by automatic differentiation (the law and the plant have dual forms),
+    /// false if by forward differences.
+    pub exact: bool,
+}
+
+/// The Jacobian the implicit method uses, at time `t`, state `x` and controller state
+/// `z` (W = 0).
+pub fn jacobian<const N: usize>(
+    plant: &dyn Plant<N>,
+    controller: &dyn Controller<N>,
+    reference: &Reference<N>,
+    t: f64,
+    x: &State<N>,
+    z: &[f64],
+) -> Jacobian {
+    let (system, y) = ClosedLoop::at(plant, controller, reference, x, z);
+    system.jacobian(t, &y)
+}
+
 /// The spectral radius of ∂ẏ/∂y of the closed loop at time `t`, state `x` and controller
-/// state `z`: the fastest rate the loop has there, 1/s (central differences, eigenvalues
-/// of the dense Jacobian). An explicit method's step is bounded by about 3.3 over it.
+/// state `z`: the fastest rate the loop has there, 1/s (eigenvalues of the dense
+/// [`jacobian`]). An explicit method's step is bounded by about 3.3 over it.
 pub fn spectral_radius<const N: usize>(
     plant: &dyn Plant<N>,
     controller: &dyn Controller<N>,
@@ -443,16 +511,30 @@ pub fn spectral_radius<const N: usize>(
     x: &State<N>,
     z: &[f64],
 ) -> f64 {
-    let len = 4 * N + z.len() + 1;
-    let system = ClosedLoop {
-        plant,
-        controller,
-        reference,
-        len,
-        kept: Default::default(),
-    };
-    let mut y = vec![0.0; len];
-    x.write_to(&mut y);
-    y[4 * N..4 * N + z.len()].copy_from_slice(z);
+    let (system, y) = ClosedLoop::at(plant, controller, reference, x, z);
     system.spectral_radius(t, &y)
+}
+
+impl<'a, const N: usize> ClosedLoop<'a, N> {
+    /// The loop and its y = (x, z, 0).
+    fn at(
+        plant: &'a dyn Plant<N>,
+        controller: &'a dyn Controller<N>,
+        reference: &'a Reference<N>,
+        x: &State<N>,
+        z: &[f64],
+    ) -> (ClosedLoop<'a, N>, Vec<f64>) {
+        let len = 4 * N + z.len() + 1;
+        let mut y = vec![0.0; len];
+        x.write_to(&mut y);
+        y[4 * N..4 * N + z.len()].copy_from_slice(z);
+        let system = ClosedLoop {
+            plant,
+            controller,
+            reference,
+            len,
+            kept: Default::default(),
+        };
+        (system, y)
+    }
 }

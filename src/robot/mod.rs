@@ -17,9 +17,9 @@ pub mod mjcf;
 pub mod parameters;
 
 use nalgebra::{SMatrix, SVector};
-use num_dual::Dual64;
+use num_dual::{Dual, Dual64};
 
-use crate::scalar::{Ldl, lift, solve_spd};
+use crate::scalar::{Ldl, Real, lift, solve_spd};
 pub use chain::{Chain, Frames, InertiaJet, Link};
 pub use description::{Description, ModelError, Plane};
 pub use parameters::{BaseParameters, ParameterError};
@@ -28,24 +28,46 @@ pub use parameters::{BaseParameters, ParameterError};
 /// velocities reflected through the gears (rad, rad/s; n each).
 ///
 /// The same type holds a time derivative ẋ (then `q1` holds q̇1, `dq1` holds q̈1, …).
+/// The scalar is `f64` but for the closed loop's exact Jacobian, which evaluates the
+/// dynamics on num-dual's dual numbers ([`Plant::derivative_dual`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct State<const N: usize> {
+pub struct State<const N: usize, T: nalgebra::Scalar = f64> {
     /// Link angles q1, rad.
-    pub q1: SVector<f64, N>,
+    pub q1: SVector<T, N>,
     /// Link velocities q̇1, rad/s.
-    pub dq1: SVector<f64, N>,
+    pub dq1: SVector<T, N>,
     /// Motor angles q2, rad.
-    pub q2: SVector<f64, N>,
+    pub q2: SVector<T, N>,
     /// Motor velocities q̇2, rad/s.
-    pub dq2: SVector<f64, N>,
+    pub dq2: SVector<T, N>,
 }
 
-impl<const N: usize> State<N> {
+impl<const N: usize, T: nalgebra::Scalar + Copy> State<N, T> {
     /// The four blocks in the order (q1, q̇1, q2, q̇2).
-    pub fn blocks(&self) -> [&SVector<f64, N>; 4] {
+    pub fn blocks(&self) -> [&SVector<T, N>; 4] {
         [&self.q1, &self.dq1, &self.q2, &self.dq2]
     }
 
+    /// Packs into a flat slice (q1, q̇1, q2, q̇2), 4n entries.
+    pub fn write_to(&self, out: &mut [T]) {
+        for (b, block) in self.blocks().into_iter().enumerate() {
+            out[b * N..(b + 1) * N].copy_from_slice(block.as_slice());
+        }
+    }
+
+    /// Unpacks from a flat slice written by [`State::write_to`].
+    pub fn read_from(values: &[T]) -> State<N, T> {
+        let block = |b: usize| SVector::from_column_slice(&values[b * N..(b + 1) * N]);
+        State {
+            q1: block(0),
+            dq1: block(1),
+            q2: block(2),
+            dq2: block(3),
+        }
+    }
+}
+
+impl<const N: usize> State<N> {
     /// `self + h·d`, the update every explicit integrator is made of.
     pub fn add_scaled(&self, h: f64, d: &State<N>) -> State<N> {
         State {
@@ -53,24 +75,6 @@ impl<const N: usize> State<N> {
             dq1: self.dq1 + d.dq1 * h,
             q2: self.q2 + d.q2 * h,
             dq2: self.dq2 + d.dq2 * h,
-        }
-    }
-
-    /// Packs into a flat slice (q1, q̇1, q2, q̇2), 4n entries.
-    pub fn write_to(&self, out: &mut [f64]) {
-        for (b, block) in self.blocks().into_iter().enumerate() {
-            out[b * N..(b + 1) * N].copy_from_slice(block.as_slice());
-        }
-    }
-
-    /// Unpacks from a flat slice written by [`State::write_to`].
-    pub fn read_from(values: &[f64]) -> State<N> {
-        let block = |b: usize| SVector::from_column_slice(&values[b * N..(b + 1) * N]);
-        State {
-            q1: block(0),
-            dq1: block(1),
-            q2: block(2),
-            dq2: block(3),
         }
     }
 
@@ -82,17 +86,27 @@ impl<const N: usize> State<N> {
             .map(|(a, b)| (a - b).amax())
             .fold(0.0, f64::max)
     }
+
+    /// The state in any scalar, derivative parts zero.
+    pub fn lift<T: Real>(&self) -> State<N, T> {
+        State {
+            q1: lift(&self.q1),
+            dq1: lift(&self.dq1),
+            q2: lift(&self.q2),
+            dq2: lift(&self.dq2),
+        }
+    }
 }
 
 /// The link motion of [`FlexibleJointRobot::link_motion`].
 #[derive(Clone, Copy, Debug)]
-pub struct LinkMotion<const N: usize> {
+pub struct LinkMotion<const N: usize, T: nalgebra::Scalar = f64> {
     /// a1 = q̈1, rad/s².
-    pub a1: SVector<f64, N>,
+    pub a1: SVector<T, N>,
     /// j1 = q1⁽³⁾, rad/s³.
-    pub j1: SVector<f64, N>,
+    pub j1: SVector<T, N>,
     /// D(q1), kg·m².
-    pub d: SMatrix<f64, N, N>,
+    pub d: SMatrix<T, N, N>,
 }
 
 /// Anything an explicit integrator can advance: ẋ = f(x, u).
@@ -102,6 +116,17 @@ pub trait Plant<const N: usize>: Send + Sync {
 
     /// Total energy (kinetic + elastic + gravitational), J.
     fn energy(&self, x: &State<N>) -> f64;
+
+    /// [`Plant::derivative`] over forward-mode dual numbers, for the closed loop's exact
+    /// Jacobian: `None` (the default) for a plant written over `f64` only, whose
+    /// Jacobian is then taken by forward differences.
+    fn derivative_dual(
+        &self,
+        _x: &State<N, Dual64>,
+        _u: &SVector<Dual64, N>,
+    ) -> Option<State<N, Dual64>> {
+        None
+    }
 }
 
 /// The Spong model of an n-joint flexible-joint robot.
@@ -118,7 +143,7 @@ pub struct FlexibleJointRobot<const N: usize> {
 impl<const N: usize> FlexibleJointRobot<N> {
     /// a1 = q̈1 = D⁻¹ (K (q2 − q1) − C q̇1 − g) at the state x, from (1): CRBA and RNEA
     /// over one forward kinematics, then LDLᵀ.
-    pub fn link_acceleration(&self, x: &State<N>) -> SVector<f64, N> {
+    pub fn link_acceleration<T: Real>(&self, x: &State<N, T>) -> SVector<T, N> {
         let pose = self.chain.pose(&x.q1);
         let bias = self.chain.rnea(&pose, &x.dq1, &SVector::zeros(), true);
         solve_spd(
@@ -134,23 +159,23 @@ impl<const N: usize> FlexibleJointRobot<N> {
     /// derivative gives D j1 = K (q̇2 − q̇1) − (Ḋ a1 + d/dt (C q̇1 + g)), and the bracket is the
     /// dual part of one RNEA over dual numbers seeded along the flow, (q1 + ε q̇1,
     /// q̇1 + ε a1, a1): Taylor mode through the recursion, one factorisation of D for both.
-    pub fn link_motion(&self, x: &State<N>) -> LinkMotion<N> {
+    pub fn link_motion<T: Real>(&self, x: &State<N, T>) -> LinkMotion<N, T> {
         let chain = &self.chain;
         let pose = chain.pose(&x.q1);
         let d = chain.mass_matrix_crba(&pose);
         let ldl = Ldl::new(&d);
         let bias = chain.rnea(&pose, &x.dq1, &SVector::zeros(), true);
         let a1 = ldl.solve(&(self.spring_torque(x) - bias));
-        let along = |v: &SVector<f64, N>, dv: &SVector<f64, N>| {
-            SVector::<Dual64, N>::from_fn(|i, _| Dual64::new(v[i], dv[i]))
+        let along = |v: &SVector<T, N>, dv: &SVector<T, N>| {
+            SVector::<Dual<T>, N>::from_fn(|i, _| Dual::new(v[i], dv[i]))
         };
         let rate = chain.rnea(
             &chain.pose(&along(&x.q1, &x.dq1)),
             &along(&x.dq1, &a1),
-            &lift(&a1),
+            &a1.map(Dual::from_re),
             true,
         );
-        let spring_rate = (x.dq2 - x.dq1).component_mul(&self.stiffness);
+        let spring_rate = (x.dq2 - x.dq1).component_mul(&lift(&self.stiffness));
         LinkMotion {
             a1,
             j1: ldl.solve(&(spring_rate - rate.map(|r| r.eps))),
@@ -159,13 +184,24 @@ impl<const N: usize> FlexibleJointRobot<N> {
     }
 
     /// q̈2 = J⁻¹ (u − K (q2 − q1)), from (1).
-    pub fn motor_acceleration(&self, x: &State<N>, u: &SVector<f64, N>) -> SVector<f64, N> {
-        (u - self.spring_torque(x)).component_div(&self.rotor_inertia)
+    pub fn motor_acceleration<T: Real>(&self, x: &State<N, T>, u: &SVector<T, N>) -> SVector<T, N> {
+        (u - self.spring_torque(x)).component_div(&lift(&self.rotor_inertia))
     }
 
     /// K (q2 − q1): the torque the springs transmit to the links.
-    pub fn spring_torque(&self, x: &State<N>) -> SVector<f64, N> {
-        (x.q2 - x.q1).component_mul(&self.stiffness)
+    pub fn spring_torque<T: Real>(&self, x: &State<N, T>) -> SVector<T, N> {
+        (x.q2 - x.q1).component_mul(&lift(&self.stiffness))
+    }
+
+    /// ẋ of (1) for any scalar: [`Plant::derivative`] over `f64`, and over dual numbers
+    /// the directional derivatives of the exact Jacobian.
+    pub fn flow<T: Real>(&self, x: &State<N, T>, u: &SVector<T, N>) -> State<N, T> {
+        State {
+            q1: x.dq1,
+            dq1: self.link_acceleration(x),
+            q2: x.dq2,
+            dq2: self.motor_acceleration(x, u),
+        }
     }
 
     /// The state at rest with the springs preloaded to hold the links still at q1:
@@ -213,12 +249,15 @@ impl<const N: usize> FlexibleJointRobot<N> {
 
 impl<const N: usize> Plant<N> for FlexibleJointRobot<N> {
     fn derivative(&self, x: &State<N>, u: &SVector<f64, N>) -> State<N> {
-        State {
-            q1: x.dq1,
-            dq1: self.link_acceleration(x),
-            q2: x.dq2,
-            dq2: self.motor_acceleration(x, u),
-        }
+        self.flow(x, u)
+    }
+
+    fn derivative_dual(
+        &self,
+        x: &State<N, Dual64>,
+        u: &SVector<Dual64, N>,
+    ) -> Option<State<N, Dual64>> {
+        Some(self.flow(x, u))
     }
 
     /// H = ½ q̇1ᵀDq̇1 + ½ q̇2ᵀJq̇2 + ½ (q2 − q1)ᵀK(q2 − q1) + V (Lemma 3: Ḣ = uᵀq̇2).
@@ -247,15 +286,15 @@ pub struct RigidRobot<const N: usize> {
 
 impl<const N: usize> RigidRobot<N> {
     /// q̈ = (D + J)⁻¹ (u − C q̇ − g).
-    pub fn acceleration(
+    pub fn acceleration<T: Real>(
         &self,
-        q: &SVector<f64, N>,
-        dq: &SVector<f64, N>,
-        u: &SVector<f64, N>,
-    ) -> SVector<f64, N> {
+        q: &SVector<T, N>,
+        dq: &SVector<T, N>,
+        u: &SVector<T, N>,
+    ) -> SVector<T, N> {
         let pose = self.chain.pose(q);
-        let inertia =
-            self.chain.mass_matrix_crba(&pose) + SMatrix::from_diagonal(&self.rotor_inertia);
+        let inertia = self.chain.mass_matrix_crba(&pose)
+            + SMatrix::from_diagonal(&lift::<T, N>(&self.rotor_inertia));
         solve_spd(
             &inertia,
             &(u - self.chain.rnea(&pose, dq, &SVector::zeros(), true)),
@@ -263,8 +302,9 @@ impl<const N: usize> RigidRobot<N> {
     }
 }
 
-impl<const N: usize> Plant<N> for RigidRobot<N> {
-    fn derivative(&self, x: &State<N>, u: &SVector<f64, N>) -> State<N> {
+impl<const N: usize> RigidRobot<N> {
+    /// ẋ for any scalar, q2 = q1 kept ([`Plant::derivative`] and its dual form).
+    pub fn flow<T: Real>(&self, x: &State<N, T>, u: &SVector<T, N>) -> State<N, T> {
         let ddq = self.acceleration(&x.q1, &x.dq1, u);
         State {
             q1: x.dq1,
@@ -272,6 +312,20 @@ impl<const N: usize> Plant<N> for RigidRobot<N> {
             q2: x.dq1,
             dq2: ddq,
         }
+    }
+}
+
+impl<const N: usize> Plant<N> for RigidRobot<N> {
+    fn derivative(&self, x: &State<N>, u: &SVector<f64, N>) -> State<N> {
+        self.flow(x, u)
+    }
+
+    fn derivative_dual(
+        &self,
+        x: &State<N, Dual64>,
+        u: &SVector<Dual64, N>,
+    ) -> Option<State<N, Dual64>> {
+        Some(self.flow(x, u))
     }
 
     /// ½ q̇ᵀ(D + J)q̇ + V.
