@@ -49,7 +49,11 @@ pub enum Method {
 }
 
 /// The largest y (4n + controller state + 1) the Radau method takes: the crate's Radau
-/// works on fixed-size arrays (see the module notes), padded to 16, 32, 64 or 128.
+/// works on fixed-size arrays (see [`radau`]), padded to 9, 13, 16, 32, 64 or 128. Its
+/// dense LU factorisations of I/h − J (one real, one complex, at almost every step) and
+/// their assembly cost ~70 % of a stiff run and grow as the cube of the padded size:
+/// 9 and 13 are the two-joint arm's static laws and (27) exactly (removing the padding
+/// to 16 took (25) at k = 46 over 10 s from 33 s to 21 s, the same steps).
 pub const RADAU_CAPACITY: usize = 128;
 
 /// Above this stiffness index ρ·T (the loop's fastest rate at the start times the
@@ -349,6 +353,8 @@ pub fn integrate<const N: usize>(
     };
     let result = match method {
         Method::Radau5 => match len {
+            ..=9 => radau::<9, N>(i, &system, tf, &y0, &mut grid),
+            ..=13 => radau::<13, N>(i, &system, tf, &y0, &mut grid),
             ..=16 => radau::<16, N>(i, &system, tf, &y0, &mut grid),
             ..=32 => radau::<32, N>(i, &system, tf, &y0, &mut grid),
             ..=64 => radau::<64, N>(i, &system, tf, &y0, &mut grid),
