@@ -26,6 +26,9 @@ static SWEEP: LazyLock<continuity::Continuity> = LazyLock::new(|| {
     let options = continuity::Options {
         points: 7,
         max_horizon: 0.5,
+        // (25) past k ≈ 100 is cut to its first transient (its nearly undamped mode at
+        // ρ ∝ k would take Radau ~4e5 steps at k = 316), which keeps the sweep to seconds.
+        step_budget: 1_000_000,
         ..Default::default()
     };
     continuity::run(&study_setup("paper-sweep"), None, &options).expect("the sweep runs")
@@ -148,20 +151,26 @@ fn the_peak_torque_of_25_grows_with_k_while_26_and_28_stay_bounded() {
 
 /// Section 4.1: ‖u₂₈ − u_SL‖ vanishes as K → ∞, like k^−½ from arm.md's start (the fast
 /// joint mode it excites decays on the scale 1/√k) and like k^−1 from the slow manifold.
-/// Measured over 31 points: −0.496 and −0.998.
+/// Fitted over k ≥ 100 and gaps above [`ACCURACY_FLOOR`]: from the slow manifold the
+/// gap at k = 1e5 (3.4e-9 N·m over 0.5 s) sits at the accuracy of the start's Newton
+/// iteration, no longer 1/k below the previous point; it still falls.
 #[test]
 fn the_passivity_law_tends_to_slotine_li_as_the_joints_stiffen() {
+    /// N·m: below it the slow-manifold gap measures the start's accuracy, not the law.
+    const ACCURACY_FLOOR: f64 = 1e-8;
     for (start, range) in [
         (Start::Paper, -0.6..=-0.4),
         (Start::SlowManifold, -1.1..=-0.9),
     ] {
-        let p = exponent(ControllerKind::Passivity, start, "max ‖u − u_SL‖");
-        assert!(range.contains(&p), "{start:?} start: ‖u28 − u_SL‖ ∝ k^{p}");
-        let gaps: Vec<f64> = SWEEP
-            .series(ControllerKind::Passivity, start)
+        let series = SWEEP.series(ControllerKind::Passivity, start);
+        let fitted: Vec<(f64, f64)> = series
             .iter()
-            .filter_map(|p| p.gap_to_rigid)
+            .filter_map(|p| p.gap_to_rigid.map(|g| (p.k, g)))
+            .filter(|&(k, g)| k >= 100.0 && g > ACCURACY_FLOOR)
             .collect();
+        let p = flexjoint::study::log_slope(&fitted).expect("points to fit");
+        assert!(range.contains(&p), "{start:?} start: ‖u28 − u_SL‖ ∝ k^{p}");
+        let gaps: Vec<f64> = series.iter().filter_map(|p| p.gap_to_rigid).collect();
         assert_eq!(gaps.len(), 7);
         assert!(
             gaps.windows(2).all(|w| w[1] < w[0]),
@@ -190,6 +199,7 @@ fn results_are_identical_whatever_the_thread_count() {
             let sweep = continuity::Options {
                 points: 3,
                 max_horizon: 0.5,
+                step_budget: 1_000_000,
                 ..Default::default()
             };
             (
