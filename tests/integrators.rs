@@ -30,7 +30,7 @@ fn trajectory_gap<const N: usize>(scenario: &Scenario<N>, a: Method, b: Method) 
     };
     let scale = yb
         .iter()
-        .flat_map(|k| flat(k))
+        .flat_map(&flat)
         .fold(0.0, |m: f64, v| m.max(v.abs()));
     ya.iter()
         .zip(&yb)

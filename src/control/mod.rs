@@ -25,8 +25,8 @@ use nalgebra::SVector;
 use num_dual::Dual64;
 
 use crate::reference::Jet;
-use crate::scalar::Real;
 use crate::robot::{FlexibleJointRobot, State};
+use crate::scalar::Real;
 pub use gains::{
     AdaptiveGains, CompositeGains, DecouplingGains, Gains, PassivityGains, RegulationGains,
     RigidGains,

@@ -55,8 +55,8 @@ impl<const N: usize> Generic<N> for Passivity<N> {
         let s2 = de + lift::<T, N>(lambda).component_mul(&e);
         let ddq2r = q2d[2] - lift::<T, N>(lambda).component_mul(&de);
         // K (q2d − q1d) = u_R exactly.
-        let u = lift::<T, N>(j).component_mul(&ddq2r) + r.u_r[0]
-            - lift::<T, N>(b2).component_mul(&s2);
+        let u =
+            lift::<T, N>(j).component_mul(&ddq2r) + r.u_r[0] - lift::<T, N>(b2).component_mul(&s2);
         let e1 = r.q1_error[0];
         let spring = e1 - e;
         let lambda_b2 = lambda.component_mul(b2);

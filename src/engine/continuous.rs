@@ -354,11 +354,11 @@ pub fn integrate<const N: usize>(
     let result = match method {
         Method::Radau5 => match len {
             ..=9 => radau::<9, N>(i, &system, tf, &y0, &mut grid),
-            ..=13 => radau::<13, N>(i, &system, tf, &y0, &mut grid),
-            ..=16 => radau::<16, N>(i, &system, tf, &y0, &mut grid),
-            ..=32 => radau::<32, N>(i, &system, tf, &y0, &mut grid),
-            ..=64 => radau::<64, N>(i, &system, tf, &y0, &mut grid),
-            ..=RADAU_CAPACITY => radau::<RADAU_CAPACITY, N>(i, &system, tf, &y0, &mut grid),
+            10..=13 => radau::<13, N>(i, &system, tf, &y0, &mut grid),
+            14..=16 => radau::<16, N>(i, &system, tf, &y0, &mut grid),
+            17..=32 => radau::<32, N>(i, &system, tf, &y0, &mut grid),
+            33..=64 => radau::<64, N>(i, &system, tf, &y0, &mut grid),
+            65..=RADAU_CAPACITY => radau::<RADAU_CAPACITY, N>(i, &system, tf, &y0, &mut grid),
             _ => Err(Failure::Method {
                 time: 0.0,
                 message: format!(

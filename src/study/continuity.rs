@@ -7,7 +7,7 @@
 //! with the method [`Integrator::choice`] picks from its stiffness index ρ·T (Radau IIA
 //! above 1e4, Dormand–Prince below), over the full horizon (10 s) when the explicit
 //! estimate of its step count, ρ·T/0.7, fits the step budget; a run that does not fit
-//! (only (25), for k ≥ 100: its nearly undamped mode at ρ ∝ k would need ~1e9 steps at
+//! (only (25), from k ≈ 46 on: its nearly undamped mode at ρ ∝ k would need ~1e9 steps at
 //! k = 1e5) is cut to the first [`TRANSIENT_STEPS`] steps' worth of time, which covers
 //! its first fast transient. The output lists every horizon and method. Peaks are
 //! reached in the first fast transient; variations and high-frequency energies are
