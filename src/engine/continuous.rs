@@ -11,7 +11,7 @@
 //! 7th-order dense output), and Radau IIA of order 5 (implicit, L-stable) for the stiff
 //! loops of large stiffnesses, where an explicit method's step is bounded by the fastest
 //! mode even once that mode has decayed; [`Method::Auto`] picks one per run from the
-//! stiffness index ρ·T. The crate's Radau needed three workarounds (see [`radau`]). Its
+//! stiffness index ρ·T. The crate's Radau needed three workarounds (`radau` in the source). Its
 //! Jacobian is exact, by forward-mode automatic differentiation: the plant and every
 //! built-in law but the adaptive one are written once over any scalar
 //! ([`crate::control::Generic`]) and evaluated on num-dual's `Dual64`, one column per
@@ -49,7 +49,7 @@ pub enum Method {
 }
 
 /// The largest y (4n + controller state + 1) the Radau method takes: the crate's Radau
-/// works on fixed-size arrays (see [`radau`]), padded to 9, 13, 16, 32, 64 or 128. Its
+/// works on fixed-size arrays (`radau` in the source), padded to 9, 13, 16, 32, 64 or 128. Its
 /// dense LU factorisations of I/h − J (one real, one complex, at almost every step) and
 /// their assembly cost ~70 % of a stiff run and grow as the cube of the padded size:
 /// 9 and 13 are the two-joint arm's static laws and (27) exactly (removing the padding
