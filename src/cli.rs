@@ -150,7 +150,8 @@ struct PaperArgs {
     /// Largest k of the sweep.
     #[arg(long, default_value_t = study::continuity::Options::default().k_max)]
     k_max: f64,
-    /// Integrator steps per run of the sweep; a stiff run's horizon ends where they run out.
+    /// Integrator steps per run of the sweep: a run expected to need more over the full
+    /// horizon is cut to its first fast transient.
     #[arg(long, default_value_t = study::continuity::Options::default().step_budget)]
     step_budget: usize,
     /// Laws of the continuity sweep: paper (its five laws), or comma-separated names
@@ -337,6 +338,9 @@ enum IntegratorArg {
     Dop853,
     /// Implicit Radau IIA of order 5, for the stiff loops of large stiffnesses.
     Radau5,
+    /// Radau IIA where the loop is stiff over the run (fastest rate × duration > 1e4),
+    /// Dormand–Prince elsewhere.
+    Auto,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -1126,6 +1130,7 @@ impl RunArgs {
                     method: match self.integrator {
                         IntegratorArg::Dop853 => Method::Dop853,
                         IntegratorArg::Radau5 => Method::Radau5,
+                        IntegratorArg::Auto => Method::Auto,
                     },
                     rtol: self.rtol,
                     atol: self.atol,

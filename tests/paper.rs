@@ -7,8 +7,7 @@
 use std::sync::LazyLock;
 
 use flexjoint::control::ControllerKind;
-use flexjoint::experiment::Row;
-use flexjoint::experiment::{Mode, Timing};
+use flexjoint::experiment::{Mode, Row, Status, Timing};
 use flexjoint::study;
 use flexjoint::study::continuity::{self, Start};
 use flexjoint::study::paper::{self, Golden};
@@ -20,10 +19,15 @@ use crate::util::study_setup;
 static CAMPAIGN: LazyLock<Vec<Row>> =
     LazyLock::new(|| paper::run(&study_setup("paper-campaign"), false).expect("the campaign runs"));
 
-/// The continuity sweep at 7 points (k = 1 … 1e5, fits over k ≥ 100: 4 points).
+/// The continuity sweep at 7 points (k = 1 … 1e5, fits over k ≥ 100: 4 points), over
+/// 0.5 s (the peaks and the largest gaps to Slotine–Li are in the first transient).
 static SWEEP: LazyLock<continuity::Continuity> = LazyLock::new(|| {
     let options = continuity::Options {
         points: 7,
+        max_horizon: 0.5,
+        // (25) past k ≈ 100 is cut to its first transient (its nearly undamped mode at
+        // ρ ∝ k would take Radau ~4e5 steps at k = 316), which keeps the sweep to seconds.
+        step_budget: 1_000_000,
         ..Default::default()
     };
     continuity::run(&study_setup("paper-sweep"), None, &options).expect("the sweep runs")
@@ -148,20 +152,26 @@ fn the_peak_torque_of_25_grows_with_k_while_26_and_28_stay_bounded() {
 
 /// Section 4.1: ‖u₂₈ − u_SL‖ vanishes as K → ∞, like k^−½ from arm.md's start (the fast
 /// joint mode it excites decays on the scale 1/√k) and like k^−1 from the slow manifold.
-/// Measured over 31 points: −0.496 and −0.998.
+/// Fitted over k ≥ 100 and gaps above [`ACCURACY_FLOOR`]: from the slow manifold the
+/// gap at k = 1e5 (3.4e-9 N·m over 0.5 s) sits at the accuracy of the start's Newton
+/// iteration, no longer 1/k below the previous point; it still falls.
 #[test]
 fn the_passivity_law_tends_to_slotine_li_as_the_joints_stiffen() {
+    /// N·m: below it the slow-manifold gap measures the start's accuracy, not the law.
+    const ACCURACY_FLOOR: f64 = 1e-8;
     for (start, range) in [
         (Start::Paper, -0.6..=-0.4),
         (Start::SlowManifold, -1.1..=-0.9),
     ] {
-        let p = exponent(ControllerKind::Passivity, start, "max ‖u − u_SL‖");
-        assert!(range.contains(&p), "{start:?} start: ‖u28 − u_SL‖ ∝ k^{p}");
-        let gaps: Vec<f64> = SWEEP
-            .series(ControllerKind::Passivity, start)
+        let series = SWEEP.series(ControllerKind::Passivity, start);
+        let fitted: Vec<(f64, f64)> = series
             .iter()
-            .filter_map(|p| p.gap_to_rigid)
+            .filter_map(|p| p.gap_to_rigid.map(|g| (p.k, g)))
+            .filter(|&(k, g)| k >= 100.0 && g > ACCURACY_FLOOR)
             .collect();
+        let p = flexjoint::study::log_slope(&fitted).expect("points to fit");
+        assert!(range.contains(&p), "{start:?} start: ‖u28 − u_SL‖ ∝ k^{p}");
+        let gaps: Vec<f64> = series.iter().filter_map(|p| p.gap_to_rigid).collect();
         assert_eq!(gaps.len(), 7);
         assert!(
             gaps.windows(2).all(|w| w[1] < w[0]),
@@ -189,6 +199,8 @@ fn results_are_identical_whatever_the_thread_count() {
             request.traces = true;
             let sweep = continuity::Options {
                 points: 3,
+                max_horizon: 0.5,
+                step_budget: 1_000_000,
                 ..Default::default()
             };
             (
@@ -217,4 +229,18 @@ fn results_are_identical_whatever_the_thread_count() {
             .collect()
     };
     assert_eq!(key(&sweep1), key(&sweep2));
+}
+
+/// Issue 16: every law but (25) covers the sweep's whole horizon at every k (Radau IIA
+/// integrating the runs whose stiffness index ρ·T exceeds 1e4).
+#[test]
+fn every_law_but_25_covers_the_whole_horizon_of_the_sweep() {
+    for p in &SWEEP.points {
+        if p.controller == ControllerKind::Backstepping {
+            continue;
+        }
+        let label = format!("{} {:?} at k = {:e}", p.controller.equation(), p.start, p.k);
+        assert_eq!(p.row.status, Status::Completed, "{label}");
+        assert_eq!(p.horizon, SWEEP.options.max_horizon, "{label}");
+    }
 }
