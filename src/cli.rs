@@ -338,8 +338,9 @@ enum IntegratorArg {
     Dop853,
     /// Implicit Radau IIA of order 5, for the stiff loops of large stiffnesses.
     Radau5,
-    /// Radau IIA where the loop is stiff over the run (fastest rate × duration > 1e4),
-    /// Dormand–Prince elsewhere.
+    /// Radau IIA where the loop is stiff over the run (fastest rate × duration > 1e4) and
+    /// its Jacobian is exact (every built-in law but the adaptive one), Dormand–Prince
+    /// elsewhere.
     Auto,
 }
 

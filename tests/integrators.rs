@@ -5,9 +5,10 @@ use nalgebra::SVector;
 
 use flexjoint::control::{Controller, ControllerKind, Output, Signals};
 use flexjoint::engine::continuous::{
-    Ending, Integrator, Method, RADAU_CAPACITY, STIFFNESS_INDEX_LIMIT, integrate, jacobian,
+    Ending, Integrator, Method, RADAU_CAPACITY, STIFFNESS_INDEX_LIMIT, Stiffness, integrate,
+    jacobian,
 };
-use flexjoint::experiment::Scenario;
+use flexjoint::experiment::{Scenario, stiffness};
 use flexjoint::reference::{Jet, Reference};
 use flexjoint::robot::{FlexibleJointRobot, Plane, Plant, State};
 
@@ -88,29 +89,53 @@ fn explicit_and_implicit_methods_agree_where_both_complete() {
     }
 }
 
-/// The choice: Radau above the stiffness index limit (and within its capacity),
-/// Dormand–Prince below it; an explicit method stays whatever the loop.
+/// The choice: Radau above the stiffness index limit (within its capacity, with an exact
+/// Jacobian), Dormand–Prince below it; an explicit method stays whatever the loop. On
+/// arm2 at set B the static laws' Jacobians are exact and the adaptive law's is not, so
+/// `auto` integrates 20 s of the adaptive law explicitly.
 #[test]
 fn the_method_is_chosen_by_the_stiffness_index() {
     let auto = Integrator {
         method: Method::Auto,
         ..Integrator::default()
     };
-    let rho = 1e3;
-    let limit = STIFFNESS_INDEX_LIMIT / rho;
-    assert_eq!(auto.choice(rho, 0.5 * limit, 9), Method::Dop853);
-    assert_eq!(auto.choice(rho, 2.0 * limit, 9), Method::Radau5);
+    let loop_of = |len: usize, exact: bool| Stiffness {
+        rate: 1e3,
+        len,
+        exact,
+    };
+    let limit = STIFFNESS_INDEX_LIMIT / 1e3;
+    assert_eq!(auto.choice(&loop_of(9, true), 0.5 * limit), Method::Dop853);
+    assert_eq!(auto.choice(&loop_of(9, true), 2.0 * limit), Method::Radau5);
     assert_eq!(
-        auto.choice(rho, 2.0 * limit, RADAU_CAPACITY + 1),
+        auto.choice(&loop_of(RADAU_CAPACITY + 1, true), 2.0 * limit),
         Method::Dop853
     );
+    assert_eq!(auto.choice(&loop_of(9, false), 2.0 * limit), Method::Dop853);
     for explicit in [Method::Dop853, Method::Radau5] {
         let fixed = Integrator {
             method: explicit,
             ..Integrator::default()
         };
-        assert_eq!(fixed.choice(rho, 2.0 * limit, 9), explicit);
-        assert_eq!(fixed.choice(rho, 0.5 * limit, 9), explicit);
+        for stiffness in [loop_of(9, true), loop_of(9, false)] {
+            assert_eq!(fixed.choice(&stiffness, 2.0 * limit), explicit);
+            assert_eq!(fixed.choice(&stiffness, 0.5 * limit), explicit);
+        }
+    }
+    let (robot, gains) = arm2(&SET_B, Plane::Horizontal);
+    for (law, exact, len) in [
+        (ControllerKind::Passivity, true, 9),
+        (ControllerKind::AdaptiveBackstepping, false, 45),
+    ] {
+        let loop_ = stiffness(&continuous(&robot, &gains, law, 20.0, 1000.0));
+        assert_eq!((loop_.exact, loop_.len), (exact, len), "{}", law.name());
+        assert!(loop_.rate * 20.0 > STIFFNESS_INDEX_LIMIT, "{}", law.name());
+        let method = if exact {
+            Method::Radau5
+        } else {
+            Method::Dop853
+        };
+        assert_eq!(auto.choice(&loop_, 20.0), method, "{}", law.name());
     }
 }
 

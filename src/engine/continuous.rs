@@ -90,14 +90,33 @@ impl Default for Integrator {
     }
 }
 
+/// What [`Integrator::choice`] needs to know of a closed loop at its start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stiffness {
+    /// The spectral radius of ∂ẏ/∂y: the loop's fastest rate, 1/s.
+    pub rate: f64,
+    /// The length of y (4n + controller state + 1).
+    pub len: usize,
+    /// Whether the Jacobian is exact ([`Jacobian::exact`]).
+    pub exact: bool,
+}
+
 impl Integrator {
-    /// The method a run of state length `len` takes over `horizon` seconds when its loop's
-    /// fastest rate at the start is `rho` (1/s): [`Method::Auto`] resolves to Radau IIA if
-    /// the stiffness index ρ·T exceeds [`STIFFNESS_INDEX_LIMIT`] and the state fits
-    /// [`RADAU_CAPACITY`], to Dormand–Prince otherwise; an explicit choice stays.
-    pub fn choice(&self, rho: f64, horizon: f64, len: usize) -> Method {
+    /// The method a run over `horizon` seconds takes on a loop of `stiffness`:
+    /// [`Method::Auto`] resolves to Radau IIA if the stiffness index ρ·T exceeds
+    /// [`STIFFNESS_INDEX_LIMIT`], the state fits [`RADAU_CAPACITY`] and the Jacobian is
+    /// exact, to Dormand–Prince otherwise; an explicit choice stays. A Jacobian by forward
+    /// differences costs a law evaluation per entry at every refactorisation, and on the
+    /// one such built-in law, the adaptive one (45 entries), Radau took about 7× as long
+    /// as Dormand–Prince at set B: its steps there are set by the accuracy of a fast
+    /// transient, not by stiffness.
+    pub fn choice(&self, stiffness: &Stiffness, horizon: f64) -> Method {
         match self.method {
-            Method::Auto if rho * horizon > STIFFNESS_INDEX_LIMIT && len <= RADAU_CAPACITY => {
+            Method::Auto
+                if stiffness.rate * horizon > STIFFNESS_INDEX_LIMIT
+                    && stiffness.len <= RADAU_CAPACITY
+                    && stiffness.exact =>
+            {
                 Method::Radau5
             }
             Method::Auto => Method::Dop853,
@@ -348,7 +367,7 @@ pub fn integrate<const N: usize>(
     let tf = steps as f64 * period;
     let i = integrator;
     let method = match i.method {
-        Method::Auto => i.choice(system.spectral_radius(0.0, &y0), tf, len),
+        Method::Auto => i.choice(&system.stiffness(0.0, &y0), tf),
         explicit => explicit,
     };
     let result = match method {
@@ -471,14 +490,21 @@ enum Failure {
 }
 
 impl<const N: usize> ClosedLoop<'_, N> {
-    /// The spectral radius of [`ClosedLoop::jacobian`] at (t, y), 1/s.
-    fn spectral_radius(&self, t: f64, y: &[f64]) -> f64 {
-        self.jacobian(t, y)
+    /// The spectral radius of [`ClosedLoop::jacobian`] at (t, y), with y's length and
+    /// whether the Jacobian is exact.
+    fn stiffness(&self, t: f64, y: &[f64]) -> Stiffness {
+        let jacobian = self.jacobian(t, y);
+        let rate = jacobian
             .matrix
             .complex_eigenvalues()
             .iter()
             .map(|l| l.norm())
-            .fold(0.0, f64::max)
+            .fold(0.0, f64::max);
+        Stiffness {
+            rate,
+            len: self.len,
+            exact: jacobian.exact,
+        }
     }
 }
 
@@ -506,19 +532,20 @@ pub fn jacobian<const N: usize>(
     system.jacobian(t, &y)
 }
 
-/// The spectral radius of ∂ẏ/∂y of the closed loop at time `t`, state `x` and controller
-/// state `z`: the fastest rate the loop has there, 1/s (eigenvalues of the dense
-/// [`jacobian`]). An explicit method's step is bounded by about 3.3 over it.
-pub fn spectral_radius<const N: usize>(
+/// The stiffness of the closed loop at time `t`, state `x` and controller state `z`: the
+/// spectral radius of ∂ẏ/∂y, the fastest rate the loop has there, 1/s (eigenvalues of
+/// the dense [`jacobian`]; an explicit method's step is bounded by about 3.3 over it),
+/// with y's length and whether the Jacobian is exact.
+pub fn stiffness<const N: usize>(
     plant: &dyn Plant<N>,
     controller: &dyn Controller<N>,
     reference: &Reference<N>,
     t: f64,
     x: &State<N>,
     z: &[f64],
-) -> f64 {
+) -> Stiffness {
     let (system, y) = ClosedLoop::at(plant, controller, reference, x, z);
-    system.spectral_radius(t, &y)
+    system.stiffness(t, &y)
 }
 
 impl<'a, const N: usize> ClosedLoop<'a, N> {

@@ -34,7 +34,7 @@ use crate::reference::Reference;
 use crate::robot::{FlexibleJointRobot, State};
 pub use metrics::{Metrics, MetricsRecorder};
 pub use row::{Budget, Row, Status, StatusFields};
-pub use runner::{Differences, fastest_rate, run_continuous, run_lockstep, run_sampled};
+pub use runner::{Differences, run_continuous, run_lockstep, run_sampled, stiffness};
 
 /// How the controller meets the plant.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize)]

@@ -24,10 +24,10 @@ use nalgebra::{DMatrix, DVector, SVector};
 
 use super::{Setup, StudyError, log_slope, paper_order, write};
 use crate::control::{Controller, ControllerKind};
-use crate::engine::continuous::{Integrator, Method};
+use crate::engine::continuous::{Integrator, Method, Stiffness};
 use crate::experiment::campaign::Request;
 use crate::experiment::{
-    ForDof, Mode, Recorder, Row, Scenario, Status, Timing, Trace, dispatch, fastest_rate,
+    ForDof, Mode, Recorder, Row, Scenario, Status, Timing, Trace, dispatch, stiffness,
 };
 use crate::reference::Reference;
 use crate::report::figures::{self, Panel, Series, SeriesLabelPosition};
@@ -194,7 +194,7 @@ struct Item {
     k: f64,
     controller: ControllerKind,
     start: Start,
-    rho: f64,
+    stiffness: Stiffness,
     horizon: f64,
     rate: f64,
     steps: usize,
@@ -267,13 +267,13 @@ impl Sweep<'_> {
         let mut items = Vec::new();
         for k in self.options.factors() {
             for &controller in &self.options.controllers {
-                let rho = fastest_rate(&self.scenario::<N>(controller, k)?);
-                let (horizon, rate, steps) = self.options.timing(rho);
+                let stiffness = stiffness(&self.scenario::<N>(controller, k)?);
+                let (horizon, rate, steps) = self.options.timing(stiffness.rate);
                 let item = Item {
                     k,
                     controller,
                     start: Start::Paper,
-                    rho,
+                    stiffness,
                     horizon,
                     rate,
                     steps,
@@ -334,12 +334,10 @@ impl Sweep<'_> {
         let set = self.set(item.k);
         let request = self.request(item.controller, item.k, timing, item.horizon);
         let mut scenario = request.scenario::<N>(item.controller, &set)?;
-        let state_len = scenario.build_controller().state_len();
-        let method =
-            scenario
-                .timing
-                .integrator
-                .choice(item.rho, item.horizon, 4 * N + state_len + 1);
+        let method = scenario
+            .timing
+            .integrator
+            .choice(&item.stiffness, item.horizon);
         if item.start == Start::SlowManifold {
             scenario.start = slow_manifold_start(&scenario);
         }
@@ -393,7 +391,7 @@ impl ForDof for Sweep<'_> {
                     k: item.k,
                     controller: item.controller,
                     start: item.start,
-                    fastest_rate: item.rho,
+                    fastest_rate: item.stiffness.rate,
                     horizon,
                     budget_used,
                     method,
