@@ -367,7 +367,7 @@ pub fn integrate<const N: usize>(
     let tf = steps as f64 * period;
     let i = integrator;
     let method = match i.method {
-        Method::Auto => i.choice(&system.stiffness(0.0, &y0), tf),
+        Method::Auto => i.choice(&system.jacobian(0.0, &y0).stiffness(), tf),
         explicit => explicit,
     };
     let result = match method {
@@ -489,25 +489,6 @@ enum Failure {
     Method { time: f64, message: String },
 }
 
-impl<const N: usize> ClosedLoop<'_, N> {
-    /// The spectral radius of [`ClosedLoop::jacobian`] at (t, y), with y's length and
-    /// whether the Jacobian is exact.
-    fn stiffness(&self, t: f64, y: &[f64]) -> Stiffness {
-        let jacobian = self.jacobian(t, y);
-        let rate = jacobian
-            .matrix
-            .complex_eigenvalues()
-            .iter()
-            .map(|l| l.norm())
-            .fold(0.0, f64::max);
-        Stiffness {
-            rate,
-            len: self.len,
-            exact: jacobian.exact,
-        }
-    }
-}
-
 /// ∂ẏ/∂y of the closed loop y = (x, z, W) at time `t`, and whether it is exact.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Jacobian {
@@ -532,20 +513,23 @@ pub fn jacobian<const N: usize>(
     system.jacobian(t, &y)
 }
 
-/// The stiffness of the closed loop at time `t`, state `x` and controller state `z`: the
-/// spectral radius of ∂ẏ/∂y, the fastest rate the loop has there, 1/s (eigenvalues of
-/// the dense [`jacobian`]; an explicit method's step is bounded by about 3.3 over it),
-/// with y's length and whether the Jacobian is exact.
-pub fn stiffness<const N: usize>(
-    plant: &dyn Plant<N>,
-    controller: &dyn Controller<N>,
-    reference: &Reference<N>,
-    t: f64,
-    x: &State<N>,
-    z: &[f64],
-) -> Stiffness {
-    let (system, y) = ClosedLoop::at(plant, controller, reference, x, z);
-    system.stiffness(t, &y)
+impl Jacobian {
+    /// What the method choice needs of the loop: the spectral radius of the matrix, the
+    /// loop's fastest rate, 1/s (an explicit method's step is bounded by about 3.3 over
+    /// it), y's length and whether the matrix is exact.
+    pub fn stiffness(&self) -> Stiffness {
+        let rate = self
+            .matrix
+            .complex_eigenvalues()
+            .iter()
+            .map(|l| l.norm())
+            .fold(0.0, f64::max);
+        Stiffness {
+            rate,
+            len: self.matrix.nrows(),
+            exact: self.exact,
+        }
+    }
 }
 
 impl<'a, const N: usize> ClosedLoop<'a, N> {

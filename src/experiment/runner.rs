@@ -282,14 +282,14 @@ fn with_closed_loop<const N: usize, R>(
     }
 }
 
-/// The stiffness of the closed loop at the start ([`continuous::stiffness`]): the
-/// spectral radius of its Jacobian, its fastest rate, which bounds an explicit
+/// The stiffness of the closed loop at the start ([`continuous::Jacobian::stiffness`]):
+/// the spectral radius of its Jacobian, its fastest rate, which bounds an explicit
 /// integrator's step to about 3.3 over it, and what the method choice needs besides.
 pub fn stiffness<const N: usize>(scenario: &Scenario<N>) -> continuous::Stiffness {
     with_closed_loop(scenario, |plant, controller, start, _| {
         let mut z0 = vec![0.0; controller.state_len()];
         controller.initial_state(&mut z0);
-        continuous::stiffness(plant, controller, &scenario.reference, 0.0, &start, &z0)
+        continuous::jacobian(plant, controller, &scenario.reference, 0.0, &start, &z0).stiffness()
     })
 }
 
