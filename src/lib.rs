@@ -129,13 +129,16 @@
 //!
 //! ## Layers
 //!
-//! The modules depend on one another in one direction: [`format`] ← [`log`] (the sample
-//! stream and its recorders, the files) ← [`experiment`] (scenarios, runners, the result
-//! [`experiment::Row`], campaigns) ← [`report`] (tables, figures) ← [`study`], [`cli`],
-//! with [`robot`], [`control`], [`engine`], [`reference`] and [`effects`] below them all.
-//! Every command makes its rows one way: a checked [`experiment::campaign::Request`] run
-//! by [`experiment::campaign::execute`]; the studies declare their runs as campaign
-//! matrices ([`experiment::matrix::Block`]).
+//! The modules depend on one another in one direction: [`format`](mod@format) ←
+//! [`log`] (the sample stream and its recorders, the files) ← [`experiment`] (scenarios,
+//! runners, the result [`experiment::Row`], campaigns) ← [`report`] (tables, figures) ←
+//! [`study`], [`cli`], with [`robot`], [`control`], [`engine`],
+//! [`reference`](mod@reference) and [`effects`] below them all. Every command makes its
+//! rows one way: a checked [`experiment::campaign::Request`] run by
+//! [`experiment::campaign::execute`]; the studies declare their runs as campaign
+//! matrices ([`experiment::matrix::Block`]), except the passivity study and the
+//! continuity sweep, which observe or size each run themselves and run it by
+//! [`experiment::campaign::Request::run_scenario`], the same checks and the same rows.
 //!
 //! The command line itself is [`cli::main`], which a crate with laws of its own calls
 //! with its [`control::Registry`]; `external:CMD` runs a controller in another process
