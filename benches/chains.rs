@@ -16,7 +16,7 @@ use nalgebra::SVector;
 mod chain;
 
 use flexjoint::control::{ControllerKind, Gains};
-use flexjoint::engine::mujoco::{MujocoEngine, Setup};
+use flexjoint::engine::mujoco::MujocoEngine;
 use flexjoint::engine::{Engine, EngineKind, Rk4Engine};
 use flexjoint::experiment::Scenario;
 use flexjoint::reference::Reference;
@@ -26,7 +26,6 @@ use flexjoint::robot::{Description, FlexibleJointRobot, Plane, Plant};
 /// One chain, ready to time.
 struct Subject<const N: usize> {
     description: Description,
-    mjcf: std::path::PathBuf,
     robot: FlexibleJointRobot<N>,
     gains: Gains<N>,
     reference: Reference<N>,
@@ -36,8 +35,11 @@ impl<const N: usize> Subject<N> {
     fn new() -> Subject<N> {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("bench-chain{N}"));
         let description = Description::load(&chain::write_chain(&dir, N)).unwrap();
-        let mjcf = dir.join(format!("chain{N}.xml"));
-        std::fs::write(&mjcf, mjcf::generate(&description, Variant::Spong)).unwrap();
+        std::fs::write(
+            mjcf::path(&description, Variant::Spong),
+            mjcf::generate(&description, Variant::Spong),
+        )
+        .unwrap();
         let robot = description
             .robot::<N>(Plane::Horizontal, &description.stiffness_sets[1].stiffness)
             .unwrap();
@@ -49,7 +51,6 @@ impl<const N: usize> Subject<N> {
         };
         Subject {
             description,
-            mjcf,
             robot,
             gains,
             reference,
@@ -57,16 +58,15 @@ impl<const N: usize> Subject<N> {
     }
 
     fn mujoco(&self) -> MujocoEngine<N> {
-        let joints = self.description.joint_names();
-        let setup = Setup {
-            path: &self.mjcf,
-            joints: &joints,
-            plane: Plane::Horizontal,
-            stiffness: &self.description.stiffness_sets[1].stiffness,
-            dt: 1e-3,
-            effects: &[],
-        };
-        MujocoEngine::new(&setup, &self.start()).unwrap()
+        MujocoEngine::for_run(
+            &self.description,
+            Plane::Horizontal,
+            &self.description.stiffness_sets[1].stiffness,
+            1e-3,
+            &[],
+            &self.start(),
+        )
+        .unwrap()
     }
 
     fn start(&self) -> flexjoint::robot::State<N> {
@@ -223,18 +223,10 @@ fn panda(c: &mut Criterion) {
         Reference::paper().about(&SVector::<f64, 7>::from_column_slice(&d.reference_center));
     let x = Scenario::paper_start(&robot, &reference);
     let law = ControllerKind::Passivity.build(&robot, &gains);
-    let path = mjcf::path(&d, Variant::Spong);
-    let joints = d.joint_names();
-    let setup = Setup {
-        path: &path,
-        joints: &joints,
-        plane: Plane::Horizontal,
-        stiffness: k,
-        dt: 1e-3,
-        effects: &[],
-    };
+    let mujoco_at_start =
+        || MujocoEngine::<7>::for_run(&d, Plane::Horizontal, k, 1e-3, &[], &x).unwrap();
     let mut group = c.benchmark_group("panda");
-    let mut mujoco = MujocoEngine::<7>::new(&setup, &x).unwrap();
+    let mut mujoco = mujoco_at_start();
     group.bench_function("bare_mj_step", |b| {
         b.iter(|| mujoco.step(black_box(&SVector::repeat(0.01))).unwrap())
     });
@@ -248,7 +240,7 @@ fn panda(c: &mut Criterion) {
             t += 1e-3;
         })
     });
-    let mut mujoco = MujocoEngine::<7>::new(&setup, &x).unwrap();
+    let mut mujoco = mujoco_at_start();
     let mut t = 0.0;
     group.bench_function("mujoco_period_28", |b| {
         b.iter(|| {

@@ -204,22 +204,15 @@ fn lockstep(effects: &[Effect], duration: f64) -> (Vec<Kept<2>>, Vec<Kept<2>>, D
     let (robot, gains) = arm2(&SET_B, Plane::Horizontal);
     let mut scenario = sampled(&robot, &gains, ControllerKind::Passivity, duration);
     scenario.effects = effects.to_vec();
-    let variant = if effects.contains(&Effect::Coupling) {
-        Variant::Complete
-    } else {
-        Variant::Spong
-    };
-    let path = mjcf::path(&d, variant);
-    let joints = d.joint_names();
-    let setup = Setup {
-        path: &path,
-        joints: &joints,
-        plane: Plane::Horizontal,
-        stiffness: &SET_B,
-        dt: 1e-3,
+    let mut mujoco = MujocoEngine::for_run(
+        &d,
+        Plane::Horizontal,
+        &SET_B,
+        1e-3,
         effects,
-    };
-    let mut mujoco = MujocoEngine::new(&setup, &scenario.start).unwrap();
+        &scenario.start,
+    )
+    .unwrap();
     let mut analytic = scenario.spong_engine();
     let mut keep = Keep::default();
     let (a, m, differences) =

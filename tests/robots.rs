@@ -7,12 +7,11 @@ use std::path::{Path, PathBuf};
 use nalgebra::SVector;
 
 use flexjoint::effects::Effect;
-use flexjoint::engine::mujoco::{MujocoEngine, Setup};
+use flexjoint::engine::mujoco::MujocoEngine;
 use flexjoint::engine::{Engine, rk4_step};
 use flexjoint::log::scene::{Arm, Scene};
 use flexjoint::robot::description::Shape;
 use flexjoint::robot::meshes::{self, MeshFormat, PackagePath};
-use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, Plane, State};
 
 use crate::util::{description, error_of, flexjoint, model_path, scratch};
@@ -275,22 +274,12 @@ fn a_reference_or_start_outside_the_joint_limits_is_refused_naming_the_joint() {
 fn past_the_limit(effects: &[Effect]) -> (State<7>, State<7>) {
     let d = description("panda.toml");
     let set = &d.stiffness_sets[1].stiffness;
-    let path = mjcf::path(&d, Variant::Spong);
-    let joints = d.joint_names();
-    let setup = Setup {
-        path: &path,
-        joints: &joints,
-        plane: Plane::Horizontal,
-        stiffness: set,
-        dt: 1e-3,
-        effects,
-    };
     let center = SVector::<f64, 7>::from_column_slice(&d.reference_center);
     let mut q = center;
     q[3] = 0.1;
     let robot = d.robot::<7>(Plane::Horizontal, set).unwrap();
     let x = robot.rest_state(&q);
-    let mut mj = MujocoEngine::<7>::new(&setup, &x).unwrap();
+    let mut mj = MujocoEngine::<7>::for_run(&d, Plane::Horizontal, set, 1e-3, effects, &x).unwrap();
     let u = robot.spring_torque(&x);
     mj.step(&u).unwrap();
     (mj.state(), rk4_step(&robot, &x, &u, 1e-3))

@@ -4,25 +4,22 @@
 use std::hint::black_box;
 
 use flexjoint::engine::Engine;
-use flexjoint::engine::mujoco::{MujocoEngine, Setup};
+use flexjoint::engine::mujoco::MujocoEngine;
 use flexjoint::experiment::Scenario;
 use flexjoint::robot::Plane;
-use flexjoint::robot::mjcf::{self, Variant};
 
 /// MuJoCo at the scenario's start and step.
 pub fn engine(scenario: &Scenario<2>) -> MujocoEngine<2> {
     let description = super::common::description();
-    let path = mjcf::path(&description, Variant::Spong);
-    let joints = description.joint_names();
-    let setup = Setup {
-        path: &path,
-        joints: &joints,
-        plane: Plane::Horizontal,
-        stiffness: &[400.0, 450.0],
-        dt: scenario.timing.dt(),
-        effects: &[],
-    };
-    MujocoEngine::new(&setup, &scenario.start).unwrap()
+    MujocoEngine::for_run(
+        &description,
+        Plane::Horizontal,
+        &[400.0, 450.0],
+        scenario.timing.dt(),
+        &[],
+        &scenario.start,
+    )
+    .unwrap()
 }
 
 /// The baseline: the scenario's steps of a bare `mj_step` under a constant torque.

@@ -10,8 +10,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, SVector, UnitQuaternion, Vector3};
 
 use super::{Engine, EngineError, EngineKind};
 use crate::effects::Effect;
-use crate::robot::mjcf::Names;
-use crate::robot::{Plane, State};
+use crate::robot::mjcf::{self, MjcfError, Names, Variant};
+use crate::robot::{Description, Plane, State};
 
 /// The MuJoCo version mujoco-rs binds, and the one `make mujoco` installs.
 pub const MUJOCO_VERSION: &str = "3.17.0";
@@ -68,6 +68,9 @@ pub enum MujocoError {
         /// Its nu.
         nu: usize,
     },
+    /// The model's MJCF cannot be used (missing, not generated, stale).
+    #[error(transparent)]
+    Mjcf(#[from] MjcfError),
 }
 
 static LOGGING: Once = Once::new();
@@ -133,6 +136,36 @@ impl<const N: usize> MujocoEngine<N> {
             message: e.to_string(),
         })?;
         MujocoEngine::from_xml(setup, &xml, start)
+    }
+
+    /// MuJoCo for a run of `description`'s robot in the state `start`: its MJCF as
+    /// [`mjcf::load`] checks it, the variant with the rotors' inertial coupling if and only
+    /// if `effects` hold [`Effect::Coupling`], at the run's stiffnesses, step `dt` and
+    /// model effects.
+    pub fn for_run(
+        description: &Description,
+        plane: Plane,
+        stiffness: &[f64],
+        dt: f64,
+        effects: &[Effect],
+        start: &State<N>,
+    ) -> Result<MujocoEngine<N>, MujocoError> {
+        let variant = if effects.contains(&Effect::Coupling) {
+            Variant::Complete
+        } else {
+            Variant::Spong
+        };
+        let (path, xml) = mjcf::load(description, variant)?;
+        let joints = description.joint_names();
+        let setup = Setup {
+            path: &path,
+            joints: &joints,
+            plane,
+            stiffness,
+            dt,
+            effects,
+        };
+        MujocoEngine::from_xml(&setup, &xml, start)
     }
 
     /// Sets up the model of the MJCF text `xml` (known as `setup.path` in messages), and

@@ -22,7 +22,7 @@ use crate::log::record::{Tee, Trace};
 use crate::log::scene::Scene;
 use crate::reference::Reference;
 use crate::robot::description::{ModelError, StiffnessSet};
-use crate::robot::mjcf::{self, MjcfError, Variant};
+use crate::robot::mjcf::{self, Variant};
 use crate::robot::{Description, Plane};
 
 /// Which desired trajectory (serialised as in campaign files: `sinusoid`,
@@ -111,13 +111,10 @@ pub enum CampaignError {
     /// An output could not be written.
     #[error(transparent)]
     Record(#[from] RecordError),
-    /// MuJoCo could not be set up.
+    /// MuJoCo could not be set up (its MJCF included: missing, not generated or stale).
     #[cfg(feature = "mujoco")]
     #[error(transparent)]
     Mujoco(#[from] crate::engine::mujoco::MujocoError),
-    /// The MJCF is missing or stale.
-    #[error(transparent)]
-    Mjcf(#[from] MjcfError),
     /// Options that do not go together.
     #[error("{0}")]
     Options(String),
@@ -492,23 +489,14 @@ impl Request {
             Engines::Analytic => Ok(vec![row(run(scenario, recorder)?)]),
             #[cfg(feature = "mujoco")]
             Engines::Mujoco | Engines::Both => {
-                use crate::engine::mujoco::{MujocoEngine, Setup};
-                let variant = if self.effects.contains(&Effect::Coupling) {
-                    Variant::Complete
-                } else {
-                    Variant::Spong
-                };
-                let (path, xml) = mjcf::load(&self.description, variant)?;
-                let joints = self.description.joint_names();
-                let setup = Setup {
-                    path: &path,
-                    joints: &joints,
-                    plane: self.plane,
-                    stiffness: &spec.stiffness.stiffness,
-                    dt: self.timing.dt(),
-                    effects: &self.effects,
-                };
-                let mut mujoco = MujocoEngine::<N>::from_xml(&setup, &xml, &scenario.start)?;
+                let mut mujoco = crate::engine::mujoco::MujocoEngine::<N>::for_run(
+                    &self.description,
+                    self.plane,
+                    &spec.stiffness.stiffness,
+                    self.timing.dt(),
+                    &self.effects,
+                    &scenario.start,
+                )?;
                 let mut analytic = scenario.spong_engine();
                 let (a, m, differences) =
                     super::run_lockstep(scenario, &mut analytic, &mut mujoco, recorder)?;
