@@ -9,6 +9,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 mod common;
 
 use flexjoint::control::ControllerKind;
+use flexjoint::engine::EngineKind;
 use flexjoint::experiment::{Scenario, run};
 use flexjoint::log::mcap::{McapLog, Provenance, RunInfo, RunLog};
 use flexjoint::log::scene::Scene;
@@ -27,7 +28,7 @@ fn record(description: &Description, scenario: &Scenario<2>, path: &Path) {
     let info = RunInfo {
         name: "passivity/B".into(),
         metadata: Default::default(),
-        effects: ("analytic".into(), vec![]),
+        effects: (EngineKind::Analytic, vec![]),
         noise: false,
         plane: Plane::Horizontal,
         order: 0,

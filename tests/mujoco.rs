@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use flexjoint::control::ControllerKind;
 use flexjoint::effects::Effect;
 use flexjoint::engine::mujoco::{MujocoEngine, Setup};
-use flexjoint::engine::{Engine, rk4_step};
+use flexjoint::engine::{Engine, EngineKind, rk4_step};
 use flexjoint::experiment::{Differences, run_lockstep};
 use flexjoint::robot::mjcf::{self, Variant};
 use flexjoint::robot::{Description, FlexibleJointRobot, Plane, State};
@@ -221,8 +221,10 @@ fn lockstep(effects: &[Effect], duration: f64) -> (Vec<Kept<2>>, Vec<Kept<2>>, D
         a.divergence.is_none() && m.divergence.is_none(),
         "{a:?} {m:?}"
     );
-    let (analytic, mujoco): (Vec<_>, Vec<_>) =
-        keep.0.into_iter().partition(|k| k.engine == "analytic");
+    let (analytic, mujoco): (Vec<_>, Vec<_>) = keep
+        .0
+        .into_iter()
+        .partition(|k| k.engine == EngineKind::Analytic);
     (analytic, mujoco, differences)
 }
 

@@ -5,6 +5,7 @@
 use nalgebra::{SVector, Vector2};
 
 use flexjoint::control::ControllerKind;
+use flexjoint::engine::EngineKind;
 use flexjoint::engine::continuous::Integrator;
 use flexjoint::robot::{Plane, State};
 use flexjoint::study::passivity::{Meter, block_names, random_starts};
@@ -25,7 +26,7 @@ fn margins(
     if let Some(start) = start {
         scenario.start = start;
     }
-    let mut meter = Meter::new(kind, &robot, &gains, "analytic");
+    let mut meter = Meter::new(kind, &robot, &gains, EngineKind::Analytic);
     meter.flipped = flipped.to_vec();
     let outcome = flexjoint::experiment::run(&scenario, &mut meter).unwrap();
     assert!(outcome.divergence.is_none(), "{kind:?} diverged");

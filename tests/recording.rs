@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use prost::Message;
 
 use flexjoint::control::ControllerKind;
+use flexjoint::engine::EngineKind;
 use flexjoint::experiment::{Recorder, run};
 use flexjoint::log::mcap::{EPOCH, McapLog, Provenance, RunInfo, RunLog, log_time};
 use flexjoint::log::record::Tee;
@@ -512,7 +513,7 @@ fn a_recording_holds_every_sample_of_the_run_as_it_was_produced() {
     let info = RunInfo {
         name: "passivity_lb/B".into(),
         metadata: gains.describe(),
-        effects: ("analytic".into(), vec!["none".into()]),
+        effects: (EngineKind::Analytic, vec!["none".into()]),
         noise: false,
         plane: Plane::Horizontal,
         order: 0,
@@ -998,7 +999,7 @@ fn runs_started_together_write_no_empty_chunk() {
     let info = |name: &str, order| RunInfo {
         name: name.into(),
         metadata: gains.describe(),
-        effects: ("analytic".into(), Vec::new()),
+        effects: (EngineKind::Analytic, Vec::new()),
         noise: false,
         plane: Plane::Horizontal,
         order,

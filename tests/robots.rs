@@ -8,7 +8,7 @@ use nalgebra::SVector;
 
 use flexjoint::effects::Effect;
 use flexjoint::engine::mujoco::MujocoEngine;
-use flexjoint::engine::{Engine, rk4_step};
+use flexjoint::engine::{Engine, EngineKind, rk4_step};
 use flexjoint::log::scene::{Arm, Scene};
 use flexjoint::robot::description::Shape;
 use flexjoint::robot::meshes::{self, MeshFormat, PackagePath};
@@ -387,7 +387,7 @@ fn a_study_of_all_laws_on_the_panda_leaves_out_the_adaptive_law() {
 fn the_3d_view_draws_the_meshes_by_file_url() {
     let d = description("panda.toml");
     let scene = Scene::new(&d);
-    let arm = Arm::new("passivity/nominal", "mujoco", Plane::Horizontal);
+    let arm = Arm::new("passivity/nominal", EngineKind::Mujoco, Plane::Horizontal);
     let entities = scene.entities(&arm, Default::default());
     let models: Vec<_> = entities.iter().flat_map(|e| &e.models).collect();
     // link0 … link7 and the hand in STL, the two fingers in COLLADA.

@@ -24,7 +24,7 @@ pub enum EngineError {
     #[error("{engine}: {message}")]
     Simulator {
         /// Which engine.
-        engine: &'static str,
+        engine: EngineKind,
         /// Simulation time of the failure, s.
         time: f64,
         /// The simulator's message.
@@ -66,11 +66,6 @@ impl std::fmt::Display for EngineKind {
 pub trait Engine<const N: usize> {
     /// Which simulator it is.
     fn kind(&self) -> EngineKind;
-
-    /// Short name for reports and the sample stream ("analytic", "rigid", "mujoco").
-    fn name(&self) -> &'static str {
-        self.kind().name()
-    }
 
     /// Simulation time, s.
     fn time(&self) -> f64;

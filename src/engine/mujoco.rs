@@ -474,7 +474,7 @@ impl<const N: usize> Engine<N> for MujocoEngine<N> {
         match self.warning() {
             None => Ok(()),
             Some(message) => Err(EngineError::Simulator {
-                engine: "mujoco",
+                engine: EngineKind::Mujoco,
                 time: self.time(),
                 message,
             }),

@@ -418,9 +418,9 @@ impl Request {
             format!("{:?}", spec.stiffness.stiffness),
         );
         let on = if self.engines == Engines::Analytic {
-            "analytic"
+            EngineKind::Analytic
         } else {
-            "mujoco"
+            EngineKind::Mujoco
         };
         RunInfo {
             name: format!(
@@ -429,7 +429,7 @@ impl Request {
                 topic_safe(&spec.stiffness.name)
             ),
             metadata,
-            effects: (on.into(), self.effects.iter().map(Effect::label).collect()),
+            effects: (on, self.effects.iter().map(Effect::label).collect()),
             noise: self
                 .effects
                 .iter()
@@ -553,7 +553,7 @@ impl ForDof for Execute<'_> {
                                 streams.len() > 1,
                                 engine,
                             ),
-                            engine.name(),
+                            engine,
                         )
                     })
                     .collect::<Result<Vec<_>, _>>()?,
@@ -564,7 +564,7 @@ impl ForDof for Execute<'_> {
                 None => None,
             };
             let mut traces: Vec<Trace> = match request.traces {
-                true => streams.iter().map(|e| Trace::new(e.name())).collect(),
+                true => streams.iter().map(|e| Trace::new(*e)).collect(),
                 false => Vec::new(),
             };
             let mut recorders: Vec<&mut dyn Recorder<N>> =
@@ -581,7 +581,7 @@ impl ForDof for Execute<'_> {
             let rows: Vec<Row> = rows?
                 .into_iter()
                 .map(|row| {
-                    let trace = traces.iter().position(|t| t.engine == row.engine.name());
+                    let trace = traces.iter().position(|t| t.engine == row.engine);
                     Row {
                         trace: trace.map(|i| traces.swap_remove(i)),
                         ..row

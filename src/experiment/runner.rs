@@ -92,7 +92,7 @@ impl<'a, const N: usize> Stream<'a, N> {
         }
         self.applied = self.effects.actuate(&output.u);
         let sample = Sample {
-            engine: self.engine.name(),
+            engine: self.engine.kind(),
             t,
             state: &state,
             measured: &measured,
@@ -338,7 +338,7 @@ fn integrate_loop<const N: usize>(
         let reference = scenario.reference.jet(t);
         let output = controller.control(&reference, &x, z, &mut z_dot);
         let sample = Sample {
-            engine: engine.name(),
+            engine,
             t,
             state: &x,
             measured: &x,

@@ -6,12 +6,13 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use super::record::{RecordError, Recorder, Sample};
+use crate::engine::EngineKind;
 
 /// Writes the samples of one engine to a CSV file as they arrive.
 #[derive(Debug)]
 pub struct CsvRecorder {
     path: PathBuf,
-    engine: &'static str,
+    engine: EngineKind,
     writer: BufWriter<File>,
     header_written: bool,
 }
@@ -20,7 +21,7 @@ impl CsvRecorder {
     /// Creates (truncates) the file for the samples of `engine`, under its partial name
     /// until [`CsvRecorder::finish`] (see [`crate::output`]); fails with the path named
     /// if it cannot be written.
-    pub fn create(path: &Path, engine: &'static str) -> Result<CsvRecorder, RecordError> {
+    pub fn create(path: &Path, engine: EngineKind) -> Result<CsvRecorder, RecordError> {
         let file =
             File::create(crate::output::partial(path)).map_err(|cause| RecordError::Write {
                 path: path.into(),

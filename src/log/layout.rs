@@ -24,14 +24,15 @@ use serde_json::{Map, Value, json};
 
 use super::record::RecordError;
 use super::scene;
+use crate::engine::EngineKind;
 use crate::format::diag;
 use crate::robot::Plane;
 
 /// One engine's stream of a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Stream {
-    /// "analytic", "rigid" or "mujoco".
-    pub engine: &'static str,
+    /// Its engine.
+    pub engine: EngineKind,
     /// When (s) and in which signal it diverged, if it did.
     pub diverged: Option<(f64, String)>,
 }
@@ -64,7 +65,7 @@ impl Run {
     fn main(&self) -> Option<&Stream> {
         self.streams
             .iter()
-            .find(|s| s.engine == "mujoco")
+            .find(|s| s.engine == EngineKind::Mujoco)
             .or(self.streams.first())
     }
 
@@ -72,7 +73,7 @@ impl Run {
         self.streams.iter().any(|s| s.diverged.is_some())
     }
 
-    fn signals(&self, engine: &str, field: &str) -> String {
+    fn signals(&self, engine: EngineKind, field: &str) -> String {
         format!("/{}/{engine}/signals.{field}", self.name)
     }
 }
@@ -103,7 +104,7 @@ pub fn layout(runs: &[Run]) -> Value {
     let mut runs: Vec<&Run> = runs.iter().collect();
     runs.sort_by_key(|r| r.order);
     // The 3D view is of the joints' deflection: a flexible run if one did not diverge.
-    let flexible = |r: &&&Run| r.streams.iter().any(|s| s.engine != "rigid");
+    let flexible = |r: &&&Run| r.streams.iter().any(|s| s.engine != EngineKind::Rigid);
     let shown = runs
         .iter()
         .filter(|r| !r.diverged())
@@ -297,7 +298,7 @@ fn diverged(run: &Run, k: &str) -> Value {
 
 /// Desired and actual link angles of every joint of `run`'s main stream.
 fn trajectory(run: &Run) -> Value {
-    let engine = run.main().map_or("analytic", |s| s.engine);
+    let engine = run.main().map_or(EngineKind::Analytic, |s| s.engine);
     let mut paths = Vec::new();
     for j in 0..run.dof {
         paths.push((
@@ -386,7 +387,7 @@ fn view(shown: Option<&Run>, runs: &[&Run]) -> Value {
                 .streams
                 .iter()
                 .map(|s| match s.engine {
-                    "mujoco" => "mujoco (opaque)".to_string(),
+                    EngineKind::Mujoco => "mujoco (opaque)".to_string(),
                     e => format!("{e} (translucent)"),
                 })
                 .collect();

@@ -44,6 +44,7 @@ use sha2::{Digest, Sha256};
 use super::layout;
 use super::record::{Difference, RecordError, Recorder, Sample};
 use super::scene::{Arm, Scene};
+use crate::engine::EngineKind;
 use crate::robot::{Description, Plane};
 
 /// Log time of simulation time 0, ns.
@@ -551,7 +552,7 @@ pub struct RunInfo {
     /// Entries of its `run <name>` metadata record.
     pub metadata: BTreeMap<String, String>,
     /// The effects in force, as `NAME=VALUE`, and the engine they act on.
-    pub effects: (String, Vec<String>),
+    pub effects: (EngineKind, Vec<String>),
     /// Whether measurement noise is in force on the engine the effects act on (then its
     /// `measured` topic differs from the state).
     pub noise: bool,
@@ -566,7 +567,7 @@ pub struct RunLog<'a, const N: usize> {
     log: &'a McapLog,
     run: RunInfo,
     scene: &'a Scene,
-    engines: HashMap<&'static str, EngineChannels>,
+    engines: HashMap<EngineKind, EngineChannels>,
     difference: Option<u16>,
     tf: u16,
     scene_channel: u16,
@@ -598,7 +599,7 @@ impl<'a, const N: usize> RunLog<'a, N> {
             run,
         };
         let message = EffectsMessage {
-            engine: recorder.run.effects.0.clone(),
+            engine: recorder.run.effects.0.name().into(),
             effects: recorder.run.effects.1.clone(),
         };
         recorder.push(effects, 0.0, &message);
@@ -629,8 +630,8 @@ impl<'a, const N: usize> RunLog<'a, N> {
         }
     }
 
-    fn engine(&mut self, engine: &'static str) -> Result<&mut EngineChannels, RecordError> {
-        if !self.engines.contains_key(engine) {
+    fn engine(&mut self, engine: EngineKind) -> Result<&mut EngineChannels, RecordError> {
+        if !self.engines.contains_key(&engine) {
             let topic = |leaf: &str| format!("/{}/{engine}/{leaf}", self.run.name);
             let channels = EngineChannels {
                 signals: self.log.channel::<SignalsMessage<N>>(&topic("signals"))?,
@@ -645,7 +646,7 @@ impl<'a, const N: usize> RunLog<'a, N> {
             };
             self.engines.insert(engine, channels);
         }
-        Ok(self.engines.get_mut(engine).expect("inserted"))
+        Ok(self.engines.get_mut(&engine).expect("inserted"))
     }
 
     /// Ends the run's part: a summary message and metadata record per engine row (each
@@ -664,11 +665,11 @@ impl<'a, const N: usize> RunLog<'a, N> {
                     engine,
                     diverged: rows
                         .iter()
-                        .find(|r| r.summary.engine == engine)
+                        .find(|r| r.summary.engine == engine.name())
                         .and_then(|r| r.diverged.clone()),
                 })
                 .collect();
-            streams.sort_by_key(|s| s.engine);
+            streams.sort_by_key(|s| s.engine.name());
             let entry = layout::Run {
                 name: self.run.name.clone(),
                 order: self.run.order,

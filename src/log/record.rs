@@ -6,14 +6,15 @@ use std::path::PathBuf;
 use nalgebra::SVector;
 
 use crate::control::Output;
+use crate::engine::EngineKind;
 use crate::reference::Jet;
 use crate::robot::State;
 
 /// One instant of one engine's run, on the control grid.
 #[derive(Clone, Copy, Debug)]
 pub struct Sample<'a, const N: usize> {
-    /// Engine that produced it ("analytic", "rigid", "mujoco").
-    pub engine: &'static str,
+    /// Engine that produced it.
+    pub engine: EngineKind,
     /// Simulation time, s.
     pub t: f64,
     /// The plant state.
@@ -109,10 +110,10 @@ impl<const N: usize> Recorder<N> for Tee<'_, N> {
 
 /// One engine's samples kept in memory, for figures and for comparing runs: time, and
 /// per joint the commanded torque, the link angle and its reference.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Trace {
     /// The engine whose samples are kept; the others' are ignored.
-    pub engine: &'static str,
+    pub engine: EngineKind,
     /// Sample times, s.
     pub t: Vec<f64>,
     /// `u[i][k]`: commanded torque of joint i at t_k, N·m.
@@ -125,10 +126,13 @@ pub struct Trace {
 
 impl Trace {
     /// An empty trace of `engine`'s samples.
-    pub fn new(engine: &'static str) -> Trace {
+    pub fn new(engine: EngineKind) -> Trace {
         Trace {
             engine,
-            ..Trace::default()
+            t: Vec::new(),
+            u: Vec::new(),
+            q1: Vec::new(),
+            q1d: Vec::new(),
         }
     }
 

@@ -21,6 +21,7 @@ use foxglove::messages::{
 };
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion};
 
+use crate::engine::EngineKind;
 use crate::robot::chain::Link;
 use crate::robot::description::{Description, Shape, Visual};
 use crate::robot::{Plane, State};
@@ -42,8 +43,12 @@ pub fn root(run: &str) -> String {
 
 /// Where the base of `engine`'s arm sits in its run's root frame, m: MuJoCo's at the
 /// root, the analytic (or rigid) model's [`SPACING`] beside it.
-pub fn base_position(engine: &str) -> nalgebra::Vector3<f64> {
-    let x = if engine == "mujoco" { 0.0 } else { SPACING };
+pub fn base_position(engine: EngineKind) -> nalgebra::Vector3<f64> {
+    let x = if engine == EngineKind::Mujoco {
+        0.0
+    } else {
+        SPACING
+    };
     nalgebra::Vector3::new(x, 0.0, 0.0)
 }
 
@@ -80,14 +85,18 @@ pub struct Arm {
 impl Arm {
     /// The arm of `engine` in run `run` (`<controller>/<stiffness set>`) moving in `plane`:
     /// MuJoCo's opaque, the analytic model's translucent.
-    pub fn new(run: &str, engine: &str, plane: Plane) -> Arm {
+    pub fn new(run: &str, engine: EngineKind, plane: Plane) -> Arm {
         Arm {
             prefix: format!("{run}/{engine}"),
             root: root(run),
             label: format!("{engine} · {run}"),
             mount: Isometry3::from_parts(base_position(engine).into(), base_rotation(plane)),
             up: -plane.gravity().normalize(),
-            alpha: if engine == "mujoco" { 1.0 } else { 0.6 },
+            alpha: if engine == EngineKind::Mujoco {
+                1.0
+            } else {
+                0.6
+            },
         }
     }
 }

@@ -24,6 +24,7 @@ use nalgebra::{DMatrix, DVector, SVector};
 
 use super::{Setup, StudyError, log_slope, paper_order, write};
 use crate::control::{Controller, ControllerKind};
+use crate::engine::EngineKind;
 use crate::engine::continuous::{Integrator, Method, Stiffness};
 use crate::experiment::campaign::Request;
 use crate::experiment::{
@@ -342,9 +343,9 @@ impl Sweep<'_> {
             scenario.start = slow_manifold_start(&scenario);
         }
         let engine = if item.controller.is_rigid() {
-            "rigid"
+            EngineKind::Rigid
         } else {
-            "analytic"
+            EngineKind::Analytic
         };
         let mut trace = Trace::new(engine);
         let recorder: &mut dyn Recorder<N> = if item.keep { &mut trace } else { &mut () };

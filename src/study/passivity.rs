@@ -20,6 +20,7 @@ use super::{Setup, StudyError, paper_order, write};
 use crate::control::rigid::weighted;
 use crate::control::{ControllerKind, Gains};
 use crate::effects::Effect;
+use crate::engine::EngineKind;
 use crate::experiment::campaign::Engines;
 use crate::experiment::{ForDof, Mode, RecordError, Recorder, Sample, Timing, dispatch};
 use crate::report::figures;
@@ -141,7 +142,7 @@ pub struct Meter<const N: usize> {
     kind: ControllerKind,
     model: FlexibleJointRobot<N>,
     gains: Gains<N>,
-    engine: &'static str,
+    engine: EngineKind,
     /// Blocks whose output sign is flipped (a negative control: a block that is not
     /// passive must fail the check).
     pub flipped: Vec<usize>,
@@ -157,7 +158,7 @@ impl<const N: usize> Meter<N> {
         kind: ControllerKind,
         model: &FlexibleJointRobot<N>,
         gains: &Gains<N>,
-        engine: &'static str,
+        engine: EngineKind,
     ) -> Meter<N> {
         Meter {
             kind,
@@ -409,8 +410,8 @@ fn run_cell<const N: usize>(
     request.effects = column.effects.clone();
     let mut scenario = request.scenario::<N>(law, set)?;
     let engine = match column.engines {
-        Engines::Analytic => "analytic",
-        _ => "mujoco",
+        Engines::Analytic => EngineKind::Analytic,
+        _ => EngineKind::Mujoco,
     };
     let q1d = *scenario.reference.jet(0.0).position();
     let mut margins = Vec::new();

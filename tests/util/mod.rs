@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use flexjoint::control::{ControllerKind, Gains, Output};
+use flexjoint::engine::EngineKind;
 use flexjoint::engine::continuous::Integrator;
 use flexjoint::experiment::{Limits, Mode, RecordError, Recorder, Sample, Scenario, Timing};
 use flexjoint::reference::{Jet, Reference};
@@ -112,7 +113,7 @@ pub fn sampled<const N: usize>(
 /// A sample kept by value.
 #[derive(Clone, Debug)]
 pub struct Kept<const N: usize> {
-    pub engine: &'static str,
+    pub engine: EngineKind,
     pub t: f64,
     pub state: State<N>,
     pub reference: Jet<N>,
