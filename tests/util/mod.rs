@@ -4,6 +4,7 @@
 #![allow(dead_code)]
 
 pub mod chain;
+pub mod fuzz;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
