@@ -22,7 +22,7 @@ use crate::effects::Effect;
 use crate::engine::continuous::{Integrator, Method};
 use crate::experiment::campaign::{self, DEFAULT_MAX_SAMPLES, Engines, ReferenceKind, Request};
 use crate::experiment::matrix::Campaign;
-use crate::experiment::{Mode, Progress, Row, Stop, Timing, slurm, store};
+use crate::experiment::{Mode, Progress, Row, StepRule, Stop, Timing, slurm, store};
 use crate::format::number;
 use crate::report;
 use crate::robot::meshes::PackagePath;
@@ -380,9 +380,11 @@ struct RunArgs {
     /// Control rate, Hz.
     #[arg(long, default_value_t = 1000.0)]
     rate: f64,
-    /// Largest RK4 step of the plant in sampled mode, s.
-    #[arg(long, default_value_t = 1e-3)]
-    dt: f64,
+    /// Largest RK4 step of the plant in sampled mode, s [default: chosen from the robot:
+    /// its fastest mode at most 1 rad per step, and at most 1 ms]. A step at which RK4 is
+    /// unstable on the robot is refused.
+    #[arg(long)]
+    dt: Option<f64>,
     /// How the controller meets the plant.
     #[arg(long, value_enum, default_value_t = ModeArg::Sampled)]
     mode: ModeArg,
@@ -1044,7 +1046,9 @@ impl RunArgs {
     /// The second validation stage: files loaded, names resolved, numbers checked.
     fn validate(self, registry: &Registry) -> anyhow::Result<Request> {
         control_grid("--rate", self.rate, self.duration)?;
-        positive("--dt", self.dt)?;
+        if let Some(dt) = self.dt {
+            positive("--dt", dt)?;
+        }
         positive("--rtol", self.rtol)?;
         positive("--atol", self.atol)?;
         positive("--max-samples", self.max_samples)?;
@@ -1110,6 +1114,7 @@ impl RunArgs {
             },
             effects,
             seed: self.seed,
+            tolerance: crate::experiment::limits::CONVERGED_FINAL_ERROR,
             parameter_error: self.parameter_error,
             link_errors: Vec::new(),
             controllers,
@@ -1126,7 +1131,11 @@ impl RunArgs {
                     ModeArg::Continuous => Mode::Continuous,
                 },
                 rate: self.rate,
-                max_dt: self.dt,
+                max_dt: self.dt.unwrap_or(crate::engine::step::MAX_STEP),
+                step: match self.dt {
+                    Some(_) => StepRule::Given,
+                    None => StepRule::Chosen,
+                },
                 integrator: Integrator {
                     method: match self.integrator {
                         IntegratorArg::Dop853 => Method::Dop853,

@@ -531,6 +531,7 @@ fn a_recording_holds_every_sample_of_the_run_as_it_was_produced() {
         Plane::Horizontal,
         &scenario.timing,
         0.5,
+        1e-3,
         outcome,
     );
     recording.finish(std::slice::from_ref(&row)).unwrap();
@@ -1021,6 +1022,7 @@ fn runs_started_together_write_no_empty_chunk() {
             Plane::Horizontal,
             &sampled(&robot, &gains, kind, 0.2).timing,
             0.2,
+            1e-3,
             outcome,
         );
         recording.finish(&[row]).unwrap();

@@ -1,11 +1,12 @@
-//! Result rows: their typed status and identities serialise to the JSON and the table
-//! that the string-typed rows before them wrote (recorded in tests/golden/status-*).
+//! Result rows: their typed status, verdict and identities serialise to the JSON and the
+//! table recorded in tests/golden/status-* (first from the string-typed rows before them,
+//! then with the verdict, the step, the energy audit and the robot's limits added).
 
 use flexjoint::control::ControllerKind;
 use flexjoint::engine::EngineKind;
 use flexjoint::experiment::{
-    Budget, Differences, Divergence, Failure, Metrics, Mode, Outcome, Row, Status, Timing,
-    Unfinished,
+    Budget, Differences, Divergence, Excursion, Excursions, Failure, Metrics, Mode, Outcome, Row,
+    Status, Timing, Unfinished, Verdict,
 };
 use flexjoint::robot::Plane;
 use flexjoint::robot::description::StiffnessSet;
@@ -33,6 +34,10 @@ fn rows() -> Vec<Row> {
         interrupted: None,
         unfinished: None,
         failed: None,
+        inaccurate: None,
+        dt: None,
+        energy_error: None,
+        excursions: Default::default(),
     };
     let outcomes = [
         base(EngineKind::Analytic),
@@ -62,6 +67,23 @@ fn rows() -> Vec<Row> {
             }),
             ..base(EngineKind::Analytic)
         },
+        Outcome {
+            inaccurate: Some(Failure {
+                time: 0.064,
+                cause: "the integration changed the plant's energy by 0.25 of the energy in play: RK4 at dt = 0.001 s is too coarse for this robot".into(),
+            }),
+            dt: Some(1e-3),
+            energy_error: Some(0.25),
+            excursions: Excursions {
+                beyond_effort: Some(Excursion {
+                    signal: "u_2".into(),
+                    at: 0.003,
+                    peak: 3.75,
+                }),
+                ..Default::default()
+            },
+            ..base(EngineKind::Analytic)
+        },
     ];
     let set = StiffnessSet {
         name: "B".into(),
@@ -77,6 +99,7 @@ fn rows() -> Vec<Row> {
                 Plane::Horizontal,
                 &timing,
                 0.5,
+                1e-3,
                 o,
             )
         })
@@ -89,15 +112,20 @@ fn rows() -> Vec<Row> {
     rows
 }
 
-fn golden(name: &str) -> String {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+fn golden_path(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/golden")
-        .join(name);
-    std::fs::read_to_string(path).unwrap()
+        .join(name)
+}
+
+/// A recorded file of tests/golden (`FLEXJOINT_BLESS=1 cargo test rows::` records them
+/// anew: read the diff before committing it).
+fn golden(name: &str) -> String {
+    std::fs::read_to_string(golden_path(name)).unwrap()
 }
 
 #[test]
-fn every_status_serialises_to_the_json_and_table_of_the_string_typed_rows() {
+fn every_status_serialises_to_the_recorded_json_and_table() {
     let rows = rows();
     let statuses: Vec<&str> = rows.iter().map(|r| r.status.name()).collect();
     assert_eq!(
@@ -107,9 +135,35 @@ fn every_status_serialises_to_the_json_and_table_of_the_string_typed_rows() {
             "diverged",
             "failed",
             "interrupted",
-            "unfinished"
+            "unfinished",
+            "inaccurate"
         ]
     );
+    let verdicts: Vec<Verdict> = rows.iter().map(|r| r.verdict).collect();
+    // Completed with a final |q̃1| of 0.05 rad against 1e-3: bounded, not converged.
+    assert_eq!(
+        verdicts,
+        [
+            Verdict::Bounded,
+            Verdict::Diverged,
+            Verdict::Inconclusive,
+            Verdict::Inconclusive,
+            Verdict::Inconclusive,
+            Verdict::Inconclusive
+        ]
+    );
+    if std::env::var_os("FLEXJOINT_BLESS").is_some() {
+        let lines: Vec<String> = rows
+            .iter()
+            .map(|r| serde_json::to_string(r).unwrap())
+            .collect();
+        std::fs::write(golden_path("status-rows.jsonl"), lines.join("\n") + "\n").unwrap();
+        std::fs::write(
+            golden_path("status-table.txt"),
+            flexjoint::report::table(&rows),
+        )
+        .unwrap();
+    }
     let recorded = golden("status-rows.jsonl");
     assert_eq!(recorded.lines().count(), rows.len());
     for (row, line) in rows.iter().zip(recorded.lines()) {
@@ -151,6 +205,7 @@ fn the_status_carries_its_time_and_typed_cause() {
             [false, true, false, false],
             [false, false, true, false],
             [false, false, false, true],
+            [false, false, false, false],
             [false, false, false, false],
         ]
     );

@@ -22,5 +22,6 @@ mod reference;
 #[cfg(feature = "mujoco")]
 mod robots;
 mod rows;
+mod step;
 mod studies;
 mod theorems;

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use flexjoint::control::{ControllerKind, Gains};
 use flexjoint::engine::continuous::Integrator;
-use flexjoint::experiment::{Limits, Mode, Scenario, Timing};
+use flexjoint::experiment::{Limits, Mode, Scenario, StepRule, Timing};
 use flexjoint::reference::Reference;
 use flexjoint::robot::{Description, Plane};
 
@@ -35,6 +35,7 @@ pub fn scenario(controller: ControllerKind) -> Scenario<2> {
             mode: Mode::Sampled,
             rate: 1000.0,
             max_dt: 1e-3,
+            step: StepRule::Given,
             integrator: Integrator::default(),
         },
         limits: Limits::default(),

@@ -11,6 +11,7 @@
 pub mod continuous;
 #[cfg(feature = "mujoco")]
 pub mod mujoco;
+pub mod step;
 
 use nalgebra::SVector;
 
@@ -78,6 +79,13 @@ pub trait Engine<const N: usize> {
 
     /// Advances one step dt with `u` held constant.
     fn step(&mut self, u: &SVector<f64, N>) -> Result<(), EngineError>;
+
+    /// The plant's total energy at the current state, J, where the engine knows it (the
+    /// analytic models: [`crate::robot::Plant::energy`]); the runner audits the
+    /// integration with it.
+    fn energy(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Classic fourth-order Runge–Kutta on any [`Plant`], torque held over the step.
@@ -148,5 +156,9 @@ impl<const N: usize, P: Plant<N>> Engine<N> for Rk4Engine<N, P> {
         self.state = rk4_step(&self.plant, &self.state, u, self.dt);
         self.time += self.dt;
         Ok(())
+    }
+
+    fn energy(&self) -> Option<f64> {
+        Some(self.plant.energy(&self.state))
     }
 }

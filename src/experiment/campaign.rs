@@ -9,8 +9,8 @@ use nalgebra::SVector;
 use rayon::prelude::*;
 
 use super::{
-    ForDof, Limits, Mode, Outcome, Progress, RecordError, Recorder, Row, Scenario, Stop, Timing,
-    dispatch, run,
+    ForDof, Limits, Mode, Outcome, Progress, Rated, RecordError, Recorder, Row, Scenario, Stop,
+    Timing, dispatch, run,
 };
 use crate::control::{Gains, Law};
 use crate::effects::Effect;
@@ -71,6 +71,9 @@ pub struct Request {
     pub effects: Vec<Effect>,
     /// Seed of the measurement noise.
     pub seed: u64,
+    /// The final |q̃1| of a converged run, rad: the rows' verdicts
+    /// ([`super::Verdict`]). Default [`super::limits::CONVERGED_FINAL_ERROR`].
+    pub tolerance: f64,
     /// Relative error of the controllers' link parameters: their model has every link's
     /// mass and inertia times 1 + this (the plant keeps the true ones). 0 = exact.
     pub parameter_error: f64,
@@ -317,6 +320,13 @@ impl Request {
         let start = Scenario::paper_start(&plant, &reference);
         self.description
             .check_limits(&reference, &start.q1, self.duration)?;
+        let states = super::step_states(&plant, &reference, &start, self.duration);
+        let timing = self.timing.for_plant(&plant, &states).map_err(|e| {
+            CampaignError::Options(format!(
+                "{} at K = {}: {e}",
+                self.description.name, stiffness.name
+            ))
+        })?;
         let model = plant.with_link_scales(&std::array::from_fn(|i| {
             (1.0 + self.parameter_error) * (1.0 + self.link_errors.get(i).copied().unwrap_or(0.0))
         }));
@@ -338,8 +348,11 @@ impl Request {
                 .map(String::from)
                 .collect(),
             duration: self.duration,
-            timing: self.timing,
-            limits: Limits::default(),
+            timing,
+            limits: Limits {
+                tolerance: self.tolerance,
+                ..Limits::for_robot(Rated::of(&self.description))
+            },
             effects: self.effects.clone(),
             seed: self.seed,
             stop: self.stop.clone(),
@@ -368,7 +381,10 @@ impl Request {
             ("reference", format!("{:?}", self.reference)),
             ("mode", t.mode.name().into()),
             ("rate_hz", t.rate.to_string()),
-            ("dt_s", t.dt().to_string()),
+            // The step of each run is in its `run` metadata: chosen from the robot, it
+            // may differ between stiffness sets.
+            ("max_dt_s", t.max_dt.to_string()),
+            ("dt_rule", t.step.name().into()),
             (
                 "integrator",
                 format!(
@@ -413,6 +429,10 @@ impl Request {
         metadata.insert("controller".into(), spec.controller.name().into());
         metadata.insert("equation".into(), spec.controller.equation().into());
         metadata.insert("stiffness_set".into(), spec.stiffness.name.clone());
+        if scenario.timing.mode == Mode::Sampled {
+            metadata.insert("dt_s".into(), number(scenario.timing.dt()));
+            metadata.insert("dt_rule".into(), scenario.timing.step.name().into());
+        }
         metadata.insert(
             "stiffness".into(),
             format!("{:?}", spec.stiffness.stiffness),
@@ -455,6 +475,7 @@ impl Request {
             self.plane,
             &self.timing,
             self.duration,
+            self.tolerance,
             outcome,
         )
     }
@@ -493,7 +514,7 @@ impl Request {
                     &self.description,
                     self.plane,
                     &spec.stiffness.stiffness,
-                    self.timing.dt(),
+                    scenario.timing.dt(),
                     &self.effects,
                     &scenario.start,
                 )?;

@@ -313,11 +313,7 @@ pub struct RunSpec {
     pub draw: Option<Drawn>,
 }
 
-/// The default largest final |q̃1| of a converged run, rad: the sampling study's default
-/// tolerance (every law ends below 1e-4 on the nominal model). With errors in the
-/// controllers' model no law ends there (their tracking error is then bounded, not
-/// zero), so a campaign states its own (`[output] converged_final_error`).
-pub const CONVERGED_FINAL_ERROR: f64 = 1e-3;
+pub use super::limits::CONVERGED_FINAL_ERROR;
 
 /// The version that enters every run id: results of another version are other results.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -682,6 +678,7 @@ impl Campaign {
             reference: run.reference,
             duration: run.duration,
             timing,
+            tolerance: self.converged_final_error,
             effects,
             seed: run.seed,
             parameter_error: run.parameter_error,

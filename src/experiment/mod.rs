@@ -12,6 +12,7 @@
 //! this module uses them and they know nothing of it.
 
 pub mod campaign;
+pub mod limits;
 pub mod matrix;
 pub mod metrics;
 pub mod row;
@@ -28,10 +29,12 @@ use serde::Serialize;
 use crate::control::{Controller, Gains, Law};
 use crate::effects::Effect;
 use crate::engine::continuous::Integrator;
-use crate::engine::{Engine, EngineKind, Rk4Engine};
+use crate::engine::{Engine, EngineKind, Rk4Engine, step};
+use crate::format::number;
 pub use crate::log::record::{Difference, RecordError, Recorder, Sample, Trace};
 use crate::reference::Reference;
 use crate::robot::{FlexibleJointRobot, State};
+pub use limits::{Excursion, Excursions, Limits, Rated, Verdict};
 pub use metrics::{Metrics, MetricsRecorder};
 pub use row::{Budget, Row, Status, StatusFields};
 pub use runner::{Differences, run_continuous, run_lockstep, run_sampled, stiffness};
@@ -66,8 +69,11 @@ pub struct Timing {
     /// continuous mode. Default 1000 (arm.md).
     pub rate: f64,
     /// Largest plant step in sampled mode, s; the step used is the control period
-    /// divided into whole steps no longer than this. Default 1e-3 (arm.md).
+    /// divided into whole steps no longer than this. Default 1e-3 (arm.md), lowered to
+    /// the robot's own step when `step` is [`StepRule::Chosen`].
     pub max_dt: f64,
+    /// Whether `max_dt` is lowered to a step chosen from the robot, or was given.
+    pub step: StepRule,
     /// The adaptive integrator of continuous mode.
     pub integrator: Integrator,
 }
@@ -79,7 +85,8 @@ impl Timing {
         Timing {
             mode,
             rate: 1000.0,
-            max_dt: 1e-3,
+            max_dt: step::MAX_STEP,
+            step: StepRule::Chosen,
             integrator: Integrator::default(),
         }
     }
@@ -98,6 +105,98 @@ impl Timing {
     pub fn dt(&self) -> f64 {
         self.period() / self.substeps() as f64
     }
+
+    /// This timing with its plant step set for `plant` read at `states`
+    /// ([`step_states`]): a [`StepRule::Chosen`] step lowered to the stable step over
+    /// [`step::SAFETY`] where that is shorter; a [`StepRule::Given`] one kept, or refused
+    /// where RK4 is unstable at it. Continuous mode has no plant step and is returned as
+    /// it is.
+    pub fn for_plant<const N: usize>(
+        self,
+        plant: &FlexibleJointRobot<N>,
+        states: &[State<N>],
+    ) -> Result<Timing, UnstableStep> {
+        if self.mode == Mode::Continuous {
+            return Ok(self);
+        }
+        let (stable, rate) = step::stable_step(plant, states);
+        let chosen = |max_dt: f64| Timing {
+            max_dt: max_dt.min(stable / step::SAFETY),
+            ..self
+        };
+        match self.step {
+            StepRule::Chosen => Ok(chosen(self.max_dt)),
+            StepRule::Given if self.dt() > stable => Err(UnstableStep {
+                dt: self.dt(),
+                stable,
+                rate,
+                chosen: chosen(step::MAX_STEP).dt(),
+            }),
+            StepRule::Given => Ok(self),
+        }
+    }
+}
+
+/// A given plant step at which RK4 is unstable on the robot.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error(
+    "--dt {} is unstable: RK4 needs steps of at most {} s for the robot's fastest mode ({} rad/s); without --dt the step is chosen from the robot ({} s)",
+    number(*dt),
+    number(*stable),
+    number(*rate),
+    number(*chosen)
+)]
+pub struct UnstableStep {
+    /// The step that would be used, s.
+    pub dt: f64,
+    /// The largest stable step, s.
+    pub stable: f64,
+    /// The plant's fastest rate, 1/s.
+    pub rate: f64,
+    /// The step chosen from the robot, s.
+    pub chosen: f64,
+}
+
+/// The plant states whose modes set a run's step: the start, and the reference's
+/// configurations at 16 times over the run with its velocities, the springs holding
+/// the links at rest (the modes change with the configuration and, through the
+/// Coriolis terms, with the speed).
+pub fn step_states<const N: usize>(
+    plant: &FlexibleJointRobot<N>,
+    reference: &Reference<N>,
+    start: &State<N>,
+    duration: f64,
+) -> Vec<State<N>> {
+    let along = (0..=16).map(|k| {
+        let jet = reference.jet(duration * k as f64 / 16.0);
+        State {
+            dq1: *jet.velocity(),
+            dq2: *jet.velocity(),
+            ..plant.rest_state(jet.position())
+        }
+    });
+    std::iter::once(*start).chain(along).collect()
+}
+
+/// How the plant step of sampled mode is set ([`crate::engine::step`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StepRule {
+    /// Chosen from the robot: the largest step within [`Timing::max_dt`] that keeps
+    /// every mode of the plant well inside RK4's stability region (the default).
+    Chosen,
+    /// Given (`--dt`): used as it is, and refused if RK4 is unstable at it on the robot.
+    Given,
+}
+
+impl StepRule {
+    /// Lower-case name, as in recordings' metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            StepRule::Chosen => "chosen",
+            StepRule::Given => "given",
+        }
+    }
 }
 
 /// The whole control periods at `rate` (Hz) within `duration` (s), at least one: a
@@ -112,55 +211,6 @@ pub fn whole_periods(duration: f64, rate: f64) -> f64 {
         x.floor()
     };
     periods.max(1.0)
-}
-
-/// Bounds past which a run is declared diverged (besides NaN and infinity).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Limits {
-    /// |q1|, |q2| bound, rad. Default 1e4 (about 1600 turns).
-    pub angle: f64,
-    /// |q̇1|, |q̇2| bound, rad/s. Default 1e5: the transients of (24) from errors of
-    /// 1 rad at K = diag(400, 450) reach 1.2e4 and still converge.
-    pub velocity: f64,
-    /// |u| bound, N·m. Default 1e6: from errors of 1 rad at K = diag(400, 450), (24)
-    /// peaks at 1.4e5 and (25) at thousands, and both converge; (25) under a too slow
-    /// zero-order hold passes 1e7.
-    pub torque: f64,
-}
-
-impl Default for Limits {
-    fn default() -> Limits {
-        Limits {
-            angle: 1e4,
-            velocity: 1e5,
-            torque: 1e6,
-        }
-    }
-}
-
-impl Limits {
-    /// The first state entry that is not finite or out of bounds, as (signal, value).
-    /// Signals are named like the CSV columns, joints counted from 1.
-    pub fn check_state<const N: usize>(&self, x: &State<N>) -> Option<(String, f64)> {
-        let names = ["q1", "dq1", "q2", "dq2"];
-        let bounds = [self.angle, self.velocity, self.angle, self.velocity];
-        x.blocks()
-            .into_iter()
-            .zip(names)
-            .zip(bounds)
-            .find_map(|((block, name), bound)| check(block, name, bound))
-    }
-
-    /// The first torque entry that is not finite or out of bounds.
-    pub fn check_torque<const N: usize>(&self, u: &SVector<f64, N>) -> Option<(String, f64)> {
-        check(u, "u", self.torque)
-    }
-}
-
-fn check<const N: usize>(v: &SVector<f64, N>, name: &str, bound: f64) -> Option<(String, f64)> {
-    v.iter()
-        .position(|x| !x.is_finite() || x.abs() > bound)
-        .map(|i| (format!("{name}_{}", i + 1), v[i]))
 }
 
 /// Where and why a run left the bounds.
@@ -196,8 +246,8 @@ pub struct Scenario<const N: usize> {
     pub duration: f64,
     /// Rates and integration.
     pub timing: Timing,
-    /// Divergence bounds.
-    pub limits: Limits,
+    /// Divergence bounds, the robot's rated limits and the tolerance of the verdict.
+    pub limits: Limits<N>,
     /// Unmodelled effects (on the MuJoCo side of a lockstep run; loop effects act on a
     /// single engine's stream too).
     pub effects: Vec<Effect>,
@@ -321,6 +371,17 @@ pub struct Outcome {
     /// Where and why the controller failed (an external one that died, hung or sent
     /// malformed or non-finite data).
     pub failed: Option<Failure>,
+    /// Where the integration was found inaccurate: the plant's energy balance broken by
+    /// more than the method can explain ([`runner::ENERGY_TOLERANCE`]).
+    pub inaccurate: Option<Failure>,
+    /// The plant step of sampled mode, s (`None` in continuous mode).
+    pub dt: Option<f64>,
+    /// The energy the integration created or lost over the run, relative to the energy
+    /// in play ([`runner::EnergyAudit`]; `None` where the engine does not say its energy,
+    /// MuJoCo, or in continuous mode).
+    pub energy_error: Option<f64>,
+    /// Where the run left the robot's rated limits.
+    pub excursions: Excursions,
 }
 
 impl Outcome {
@@ -333,33 +394,42 @@ impl Outcome {
             interrupted: Some(0.0),
             unfinished: None,
             failed: None,
+            inaccurate: None,
+            dt: None,
+            energy_error: None,
+            excursions: Excursions::default(),
         }
     }
 
     /// How the run ended. The endings exclude one another (a stream stops at the first);
-    /// were two recorded, divergence would count first, then the controller's failure,
-    /// the stop request and the budget.
+    /// were two recorded, divergence would count first, then the integration found
+    /// inaccurate, the controller's failure, the stop request and the budget.
     pub fn status(&self) -> Status {
-        match (
-            &self.divergence,
-            &self.failed,
-            self.interrupted,
-            &self.unfinished,
-        ) {
-            (Some(d), _, _, _) => Status::Diverged {
+        if let Some(d) = &self.divergence {
+            return Status::Diverged {
                 at: d.time,
                 signal: d.signal.clone(),
-            },
-            (None, Some(f), _, _) => Status::Failed {
+            };
+        }
+        if let Some(f) = &self.inaccurate {
+            return Status::Inaccurate {
                 at: f.time,
                 cause: f.cause.clone(),
-            },
-            (None, None, Some(at), _) => Status::Interrupted { at },
-            (None, None, None, Some(u)) => Status::Unfinished {
+            };
+        }
+        if let Some(f) = &self.failed {
+            return Status::Failed {
+                at: f.time,
+                cause: f.cause.clone(),
+            };
+        }
+        match (self.interrupted, &self.unfinished) {
+            (Some(at), _) => Status::Interrupted { at },
+            (None, Some(u)) => Status::Unfinished {
                 at: u.time,
                 cause: u.cause,
             },
-            (None, None, None, None) => Status::Completed,
+            (None, None) => Status::Completed,
         }
     }
 }
@@ -373,7 +443,8 @@ pub struct Unfinished {
     pub cause: Budget,
 }
 
-/// A run that its controller ended: when, and why ([`crate::control::Controller::fault`]).
+/// A run that its controller (or its integration) ended: when, and why
+/// ([`crate::control::Controller::fault`], [`runner::EnergyAudit`]).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Failure {
     /// Simulation time of the control period that met the fault, s.

@@ -9,7 +9,7 @@
 
 use serde::{Serialize, Serializer};
 
-use super::{Differences, Metrics, Mode, Outcome, Timing, Trace};
+use super::{Differences, Excursions, Metrics, Mode, Outcome, Timing, Trace, Verdict};
 use crate::control::Law;
 use crate::engine::EngineKind;
 use crate::format::number;
@@ -75,13 +75,21 @@ pub enum Status {
         /// Which budget.
         cause: Budget,
     },
+    /// Its integration broke the plant's energy balance by more than the method can
+    /// explain ([`super::runner::EnergyAudit`]): its step is too coarse for the robot.
+    Inaccurate {
+        /// Simulation time of the control period where it was found, s.
+        at: f64,
+        /// By how much, at which step.
+        cause: String,
+    },
 }
 
 /// A status as the columns of a row's JSON and of a campaign table: its name, then the
 /// time and cause of each kind of ending (null unless it ended that way).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StatusFields {
-    /// "completed", "diverged", "failed", "interrupted" or "unfinished".
+    /// "completed", "diverged", "failed", "interrupted", "unfinished" or "inaccurate".
     pub status: &'static str,
     /// Time of divergence, s.
     pub diverged_at: Option<f64>,
@@ -97,9 +105,24 @@ pub struct StatusFields {
     pub failed_at: Option<f64>,
     /// What the controller did.
     pub failed_cause: Option<String>,
+    /// Simulation time at which the integration was found inaccurate, s.
+    pub inaccurate_at: Option<f64>,
+    /// By how much it broke the energy balance, at which step.
+    pub inaccurate_cause: Option<String>,
 }
 
 impl Status {
+    /// The verdict of a run that ended so, with final |q̃1| `final_error` against the
+    /// tolerance of a converged run (rad).
+    pub fn verdict(&self, final_error: f64, tolerance: f64) -> Verdict {
+        match self {
+            Status::Completed if final_error <= tolerance => Verdict::Converged,
+            Status::Completed => Verdict::Bounded,
+            Status::Diverged { .. } => Verdict::Diverged,
+            _ => Verdict::Inconclusive,
+        }
+    }
+
     /// Its name, as in JSON and tables.
     pub fn name(&self) -> &'static str {
         match self {
@@ -108,6 +131,7 @@ impl Status {
             Status::Failed { .. } => "failed",
             Status::Interrupted { .. } => "interrupted",
             Status::Unfinished { .. } => "unfinished",
+            Status::Inaccurate { .. } => "inaccurate",
         }
     }
 
@@ -122,6 +146,8 @@ impl Status {
             unfinished_cause: None,
             failed_at: None,
             failed_cause: None,
+            inaccurate_at: None,
+            inaccurate_cause: None,
         };
         match self {
             Status::Completed => {}
@@ -134,6 +160,9 @@ impl Status {
             Status::Interrupted { at } => f.interrupted_at = Some(*at),
             Status::Unfinished { at, cause } => {
                 (f.unfinished_at, f.unfinished_cause) = (Some(*at), Some(cause.to_string()))
+            }
+            Status::Inaccurate { at, cause } => {
+                (f.inaccurate_at, f.inaccurate_cause) = (Some(*at), Some(cause.clone()))
             }
         }
         f
@@ -150,6 +179,9 @@ impl Status {
             Status::Interrupted { at } => format!("interrupted at {} s", number(*at)),
             Status::Unfinished { at, cause } => {
                 format!("unfinished at {} s ({cause})", number(*at))
+            }
+            Status::Inaccurate { at, cause } => {
+                format!("inaccurate at {} s ({cause})", number(*at))
             }
         }
     }
@@ -203,6 +235,19 @@ pub struct Row {
     /// How it ended.
     #[serde(flatten)]
     pub status: Status,
+    /// What a reader takes from it: converged (final |q̃1| within `tolerance`), bounded,
+    /// diverged or inconclusive ([`Verdict`]).
+    pub verdict: Verdict,
+    /// The final |q̃1| of a converged run, rad.
+    pub tolerance: f64,
+    /// The plant step of sampled mode, s (chosen from the robot unless `--dt` gave it).
+    pub dt: Option<f64>,
+    /// The energy the integration created or lost, relative to the energy in play
+    /// (analytic streams of sampled mode).
+    pub energy_error: Option<f64>,
+    /// Where it left the robot's rated limits (position, velocity, effort).
+    #[serde(flatten)]
+    pub excursions: Excursions,
     /// max over the run of |x_mujoco − x_analytic|∞ (MuJoCo rows of lockstep runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_state_difference: Option<f64>,
@@ -227,10 +272,13 @@ impl Row {
         plane: Plane,
         timing: &Timing,
         duration: f64,
+        tolerance: f64,
         outcome: Outcome,
     ) -> Row {
         let controller = controller.into();
         let status = outcome.status();
+        let verdict = status.verdict(outcome.metrics.final_error, tolerance);
+        let (dt, energy_error, excursions) = (outcome.dt, outcome.energy_error, outcome.excursions);
         let m = outcome.metrics;
         Row {
             engine: outcome.engine,
@@ -248,6 +296,11 @@ impl Row {
             rms_torque: m.rms_torque,
             torque_variation: m.torque_variation,
             status,
+            verdict,
+            tolerance,
+            dt,
+            energy_error,
+            excursions,
             max_state_difference: None,
             max_torque_difference: None,
             max_tracking_difference: None,
@@ -302,6 +355,7 @@ impl From<&Row> for Ending {
             summary: SummaryMessage {
                 engine: row.engine.name().into(),
                 status: status.status.into(),
+                verdict: row.verdict.name().into(),
                 diverged_at: status.diverged_at.unwrap_or(f64::NAN),
                 diverged_signal: status.diverged_signal.clone().unwrap_or_default(),
                 rms_error: row.rms_error,

@@ -2,6 +2,7 @@
 
 use nalgebra::SVector;
 
+use super::limits::ExcursionRecorder;
 use super::metrics::MetricsRecorder;
 use super::{Budget, Divergence, Failure, Outcome, Scenario, Stop, Unfinished};
 use crate::control::{Controller, Output};
@@ -20,11 +21,100 @@ struct Stream<'a, const N: usize> {
     z: Vec<f64>,
     z_dot: Vec<f64>,
     metrics: MetricsRecorder<N>,
+    excursions: ExcursionRecorder<N>,
+    audit: Option<EnergyAudit<N>>,
     divergence: Option<Divergence>,
     failed: Option<Failure>,
+    inaccurate: Option<Failure>,
     interrupted: Option<f64>,
     /// The torque that reaches the plant over the current period.
     applied: SVector<f64, N>,
+}
+
+/// The largest share of the energy in play that a sampled run's integration may create
+/// or lose before the run is declared inaccurate. Measured: stable RK4 steps on the
+/// default arm, the Panda and published 6- and 7-joint arms break the balance by at
+/// most 5.5e-6 (the default arm at K = diag(400, 450), ωh = 0.56 on its fastest mode);
+/// a step beyond RK4's stability limit breaks it by order 1 within tens of periods.
+pub const ENERGY_TOLERANCE: f64 = 1e-3;
+
+/// Control periods between two energy evaluations of the audit (the work is summed at
+/// every period).
+const AUDIT_PERIODS: usize = 64;
+
+/// The energy balance of a plant integrated under a held torque.
+///
+/// Lemma 3's Ḣ = uᵀq̇2 (the rigid robot: q2 = q1) integrates exactly over a control
+/// period of held torque: H(t_{k+1}) − H(t_k) = u_kᵀ (q2(t_{k+1}) − q2(t_k)). The audit
+/// sums that work at every period and compares it with the plant's energy every
+/// [`AUDIT_PERIODS`] periods: the difference is what the integration created or lost.
+/// It is measured against the energy in play, the largest |H − H(0)| met plus the
+/// magnitude of the work done (with a floor of 1e-9 |H(0)|, for a run at rest). An RK4
+/// step outside the method's stability region on a mode of the plant makes that mode
+/// grow at every step, and with it the balance's error; an accurate step keeps it near
+/// the method's own error. Loop effects act through the held torque and keep the
+/// identity; model effects act on MuJoCo, which the audit does not read.
+#[derive(Clone, Debug)]
+pub struct EnergyAudit<const N: usize> {
+    start: f64,
+    work: f64,
+    moved: f64,
+    change: f64,
+    error: f64,
+    periods: usize,
+    last: Option<(SVector<f64, N>, SVector<f64, N>)>,
+}
+
+impl<const N: usize> EnergyAudit<N> {
+    /// An audit from the engine's energy at the start.
+    pub fn new(start: f64) -> EnergyAudit<N> {
+        EnergyAudit {
+            start,
+            work: 0.0,
+            moved: 0.0,
+            change: 0.0,
+            error: 0.0,
+            periods: 0,
+            last: None,
+        }
+    }
+
+    /// One control period reached: the motor angles q2 now, and a way to read the
+    /// energy. Returns the relative error if the period is one the energy is read at.
+    fn period(
+        &mut self,
+        q2: &SVector<f64, N>,
+        energy: impl FnOnce() -> f64,
+        last: bool,
+    ) -> Option<f64> {
+        if let Some((u, q2_before)) = &self.last {
+            let w = u.dot(&(q2 - q2_before));
+            self.work += w;
+            self.moved += w.abs();
+        }
+        self.periods += 1;
+        if !(last || self.periods.is_multiple_of(AUDIT_PERIODS)) {
+            return None;
+        }
+        let h = energy();
+        self.change = self.change.max((h - self.start).abs());
+        let scale = self.change + self.moved + 1e-9 * self.start.abs().max(1.0);
+        let error = (h - self.start - self.work) / scale;
+        if error.abs() > self.error.abs() || !error.is_finite() {
+            self.error = error;
+        }
+        Some(error)
+    }
+
+    /// The torque held from now on, at motor angles q2.
+    fn hold(&mut self, u: &SVector<f64, N>, q2: &SVector<f64, N>) {
+        self.last = Some((*u, *q2));
+    }
+
+    /// The largest relative error met.
+    pub fn error(&self) -> f64 {
+        self.error
+    }
 }
 
 /// What a stream saw and did at one tick.
@@ -43,6 +133,7 @@ impl<'a, const N: usize> Stream<'a, N> {
         let mut z = vec![0.0; controller.state_len()];
         controller.initial_state(&mut z);
         let z_dot = vec![0.0; z.len()];
+        let audit = engine.energy().map(EnergyAudit::new);
         Stream {
             engine,
             controller,
@@ -50,15 +141,18 @@ impl<'a, const N: usize> Stream<'a, N> {
             z,
             z_dot,
             metrics: MetricsRecorder::default(),
+            excursions: ExcursionRecorder::new(scenario.limits.rated),
+            audit,
             divergence: None,
             failed: None,
+            inaccurate: None,
             interrupted: None,
             applied: SVector::zeros(),
         }
     }
 
     fn alive(&self) -> bool {
-        self.divergence.is_none() && self.failed.is_none()
+        self.divergence.is_none() && self.failed.is_none() && self.inaccurate.is_none()
     }
 
     /// Reads the state, evaluates the controller on what it measures, records the sample;
@@ -67,6 +161,7 @@ impl<'a, const N: usize> Stream<'a, N> {
         &mut self,
         scenario: &Scenario<N>,
         t: f64,
+        last: bool,
         reference: &Jet<N>,
         recorder: &mut dyn Recorder<N>,
     ) -> Result<Option<Tick<N>>, RecordError> {
@@ -82,6 +177,22 @@ impl<'a, const N: usize> Stream<'a, N> {
             });
             return Ok(None);
         }
+        if let Some(audit) = &mut self.audit {
+            let engine = &*self.engine;
+            let energy = || engine.energy().unwrap_or(f64::NAN);
+            let error = audit.period(&state.q2, energy, last);
+            if let Some(e) = error.filter(|e| !(e.abs() <= ENERGY_TOLERANCE)) {
+                self.inaccurate = Some(Failure {
+                    time: t,
+                    cause: format!(
+                        "the integration changed the plant's energy by {} of the energy in play: RK4 at dt = {} s is too coarse for this robot",
+                        crate::format::number(e),
+                        crate::format::number(self.engine.dt())
+                    ),
+                });
+                return Ok(None);
+            }
+        }
         let measured = self.effects.measure(&state);
         let output = self
             .controller
@@ -91,6 +202,9 @@ impl<'a, const N: usize> Stream<'a, N> {
             return Ok(None);
         }
         self.applied = self.effects.actuate(&output.u);
+        if let Some(audit) = &mut self.audit {
+            audit.hold(&self.applied, &state.q2);
+        }
         let sample = Sample {
             engine: self.engine.kind(),
             t,
@@ -103,6 +217,7 @@ impl<'a, const N: usize> Stream<'a, N> {
             lyapunov_integral: None,
         };
         self.metrics.record(&sample)?;
+        self.excursions.record(&sample)?;
         recorder.record(&sample)?;
         if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
             self.divergence = Some(Divergence {
@@ -150,6 +265,10 @@ impl<'a, const N: usize> Stream<'a, N> {
             interrupted: self.interrupted,
             unfinished: None,
             failed: self.failed.clone(),
+            inaccurate: self.inaccurate.clone(),
+            dt: Some(self.engine.dt()),
+            energy_error: self.audit.as_ref().map(EnergyAudit::error),
+            excursions: self.excursions.excursions(),
         }
     }
 }
@@ -192,7 +311,16 @@ fn run_streams<const N: usize>(
         let reference = scenario.reference.jet(t);
         let mut ticks = Vec::with_capacity(streams.len());
         for stream in streams.iter_mut() {
-            ticks.push(stream.observe(scenario, t, &reference, recorder)?);
+            ticks.push(stream.observe(scenario, t, k == steps, &reference, recorder)?);
+        }
+        // The engines step at the same dt: an integration found inaccurate on one (the
+        // analytic twin, whose energy is known) is inaccurate on all.
+        if let Some(inaccurate) = streams.iter().find_map(|s| s.inaccurate.clone()) {
+            streams
+                .iter_mut()
+                .filter(|s| s.alive())
+                .for_each(|s| s.inaccurate = Some(inaccurate.clone()));
+            ticks.iter_mut().for_each(|tick| *tick = None);
         }
         if let [Some(a), Some(b)] = ticks.as_slice() {
             let d = Difference {
@@ -315,6 +443,7 @@ fn integrate_loop<const N: usize>(
     controller.initial_state(&mut z0);
     let mut z_dot = z0.clone();
     let mut metrics = MetricsRecorder::<N>::default();
+    let mut excursions = ExcursionRecorder::new(scenario.limits.rated);
     let mut divergence = None;
     let mut failure: Option<RecordError> = None;
     let nz = z0.len();
@@ -350,6 +479,7 @@ fn integrate_loop<const N: usize>(
         };
         if let Err(e) = metrics
             .record(&sample)
+            .and_then(|()| excursions.record(&sample))
             .and_then(|()| recorder.record(&sample))
         {
             failure = Some(e);
@@ -409,5 +539,9 @@ fn integrate_loop<const N: usize>(
         interrupted,
         unfinished,
         failed: None,
+        inaccurate: None,
+        dt: None,
+        energy_error: None,
+        excursions: excursions.excursions(),
     })
 }

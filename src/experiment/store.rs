@@ -416,7 +416,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>, StoreError> {
 
 /// The columns of a campaign's table: the run's scenario, then how it ended and every
 /// measure (`docs/campaigns.md` describes each).
-pub const COLUMNS: [(&str, Kind); 44] = [
+pub const COLUMNS: [(&str, Kind); 52] = [
     ("run_id", Kind::Text),
     ("run_index", Kind::Count),
     ("campaign", Kind::Text),
@@ -440,12 +440,17 @@ pub const COLUMNS: [(&str, Kind); 44] = [
     ("engines", Kind::Text),
     ("seed", Kind::Count),
     ("engine", Kind::Text),
+    ("verdict", Kind::Text),
     ("status", Kind::Text),
     ("diverged_at", Kind::OptionalNumber),
     ("diverged_signal", Kind::OptionalText),
     ("interrupted_at", Kind::OptionalNumber),
     ("unfinished_at", Kind::OptionalNumber),
     ("unfinished_cause", Kind::OptionalText),
+    ("inaccurate_at", Kind::OptionalNumber),
+    ("inaccurate_cause", Kind::OptionalText),
+    ("dt", Kind::OptionalNumber),
+    ("energy_error", Kind::OptionalNumber),
     ("samples", Kind::Count),
     ("end_time", Kind::Number),
     ("rms_error", Kind::Number),
@@ -461,6 +466,9 @@ pub const COLUMNS: [(&str, Kind); 44] = [
     ("max_state_difference", Kind::OptionalNumber),
     ("max_torque_difference", Kind::OptionalNumber),
     ("max_tracking_difference", Kind::OptionalNumber),
+    ("beyond_range", Kind::OptionalText),
+    ("beyond_velocity", Kind::OptionalText),
+    ("beyond_effort", Kind::OptionalText),
 ];
 
 /// The index of column `name` in [`COLUMNS`].
@@ -478,7 +486,7 @@ fn cells(campaign: &Campaign, run: &RunSpec, row: &Row) -> Vec<Cell> {
     let draw = run.draw.as_ref();
     let link_errors = draw.map(|d| d.link_errors.clone()).unwrap_or_default();
     let text = |s: &str| Cell::Text(s.to_string());
-    let cells = vec![
+    let mut cells = vec![
         Cell::Text(run.id()),
         Cell::Count(run.index as u64),
         text(&campaign.name),
@@ -505,12 +513,17 @@ fn cells(campaign: &Campaign, run: &RunSpec, row: &Row) -> Vec<Cell> {
         text(engines_name(run.engine)),
         Cell::Count(run.seed),
         text(row.engine.name()),
+        text(row.verdict.name()),
         text(status.status),
         Cell::OptionalNumber(status.diverged_at),
         Cell::OptionalText(status.diverged_signal),
         Cell::OptionalNumber(status.interrupted_at),
         Cell::OptionalNumber(status.unfinished_at),
         Cell::OptionalText(status.unfinished_cause),
+        Cell::OptionalNumber(status.inaccurate_at),
+        Cell::OptionalText(status.inaccurate_cause),
+        Cell::OptionalNumber(row.dt),
+        Cell::OptionalNumber(row.energy_error),
         Cell::Count(m.samples as u64),
         Cell::Number(m.end_time),
         Cell::Number(m.rms_error),
@@ -527,6 +540,7 @@ fn cells(campaign: &Campaign, run: &RunSpec, row: &Row) -> Vec<Cell> {
         Cell::OptionalNumber(row.max_torque_difference),
         Cell::OptionalNumber(row.max_tracking_difference),
     ];
+    cells.extend(row.excursions.described().map(Cell::OptionalText));
     debug_assert!(cells.iter().zip(COLUMNS).all(|(c, (_, k))| c.kind() == k));
     cells
 }

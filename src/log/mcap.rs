@@ -162,8 +162,11 @@ pub struct EffectsMessage {
 pub struct SummaryMessage {
     /// The engine.
     pub engine: String,
-    /// How the run ended: "completed", "diverged", "failed", "interrupted" or "unfinished".
+    /// How the run ended: "completed", "diverged", "failed", "interrupted", "unfinished"
+    /// or "inaccurate".
     pub status: String,
+    /// What a reader takes from it: "converged", "bounded", "diverged" or "inconclusive".
+    pub verdict: String,
     /// Time of divergence, s (NaN if none).
     pub diverged_at: f64,
     /// The signal that diverged (empty if none).

@@ -31,7 +31,9 @@ pub fn table(rows: &[Row]) -> String {
         "rms |u|",
         "Σ|Δu|",
         "max |Δx|",
+        "verdict",
         "status",
+        "beyond the robot's limits",
     ];
     let mut lines: Vec<Vec<String>> = vec![header.iter().map(|s| s.to_string()).collect()];
     for r in rows {
@@ -49,7 +51,9 @@ pub fn table(rows: &[Row]) -> String {
             measure(r.torque_variation),
             r.max_state_difference
                 .map_or(String::new(), |d| format!("{d:.3e}")),
+            r.verdict.to_string(),
             status,
+            r.excursions.describe(),
         ]);
     }
     let widths: Vec<usize> = (0..header.len())

@@ -430,6 +430,12 @@ pub struct Description {
     pub mujoco_visuals: Vec<Vec<Visual>>,
     /// Joint limits [lower, upper] of each chain joint, rad (none for continuous joints).
     pub limits: Vec<Option<[f64; 2]>>,
+    /// Velocity limit of each chain joint, rad/s (URDF `<limit velocity>`; none if absent
+    /// or not positive).
+    pub velocity_limits: Vec<Option<f64>>,
+    /// Effort limit of each chain joint, N·m (URDF `<limit effort>`; none if absent or
+    /// not positive).
+    pub effort_limits: Vec<Option<f64>>,
     /// The desired trajectory's centre per joint, rad (TOML `[reference] center`, default 0).
     pub reference_center: Vec<f64>,
     /// What loading noticed without refusing the model (meshes not found or not
@@ -627,6 +633,8 @@ impl Description {
             mujoco_base_visuals: tree.mujoco_base_visuals,
             mujoco_visuals: tree.mujoco_visuals,
             limits: tree.limits,
+            velocity_limits: tree.velocity_limits,
+            effort_limits: tree.effort_limits,
             reference_center,
             warnings,
             rotor_inertia,
@@ -996,6 +1004,8 @@ fn isometry(pose: &urdf_rs::Pose) -> Isometry3<f64> {
 struct Tree {
     links: Vec<Link>,
     limits: Vec<Option<[f64; 2]>>,
+    velocity_limits: Vec<Option<f64>>,
+    effort_limits: Vec<Option<f64>>,
     base_visuals: Vec<Visual>,
     visuals: Vec<Vec<Visual>>,
     mujoco_base_visuals: Vec<Visual>,
@@ -1199,6 +1209,8 @@ fn walk_chain(
     let mut tree = Tree {
         links: Vec::new(),
         limits: Vec::new(),
+        velocity_limits: Vec::new(),
+        effort_limits: Vec::new(),
         base_visuals: Vec::new(),
         visuals: vec![Vec::new(); revolute.len()],
         mujoco_base_visuals: Vec::new(),
@@ -1218,6 +1230,9 @@ fn walk_chain(
             (joint.joint_type == T::Revolute && limit.upper > limit.lower)
                 .then_some([limit.lower, limit.upper]),
         );
+        let rating = |v: f64| (v > 0.0 && v.is_finite()).then_some(v);
+        tree.velocity_limits.push(rating(limit.velocity));
+        tree.effort_limits.push(rating(limit.effort));
         tree.links.push(Link {
             joint: joint.name.clone(),
             name: revolute[i].child.link.clone(),

@@ -121,6 +121,7 @@ impl Setup {
             reference: ReferenceKind::Sinusoid,
             duration,
             timing,
+            tolerance: CONVERGED_FINAL_ERROR,
             effects: Vec::new(),
             seed: 1,
             parameter_error: 0.0,

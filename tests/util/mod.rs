@@ -12,7 +12,9 @@ use std::process::Command;
 use flexjoint::control::{ControllerKind, Gains, Output};
 use flexjoint::engine::EngineKind;
 use flexjoint::engine::continuous::Integrator;
-use flexjoint::experiment::{Limits, Mode, RecordError, Recorder, Sample, Scenario, Timing};
+use flexjoint::experiment::{
+    Limits, Mode, RecordError, Recorder, Sample, Scenario, StepRule, Timing,
+};
 use flexjoint::reference::{Jet, Reference};
 use flexjoint::robot::{Description, FlexibleJointRobot, Plane, State};
 
@@ -85,6 +87,7 @@ pub fn continuous<const N: usize>(
             mode: Mode::Continuous,
             rate,
             max_dt: 1e-3,
+            step: StepRule::Given,
             integrator: Integrator {
                 rtol: 1e-11,
                 atol: 1e-13,
