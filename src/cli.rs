@@ -999,7 +999,10 @@ fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     // diverged or whose controller failed is a failed command, and so is a campaign whose
     // every run did; in other campaigns these are results among others.
     let single = request.controllers.len() == 1 && request.stiffness_sets.len() == 1;
-    let ended: Vec<&Row> = rows.iter().filter(|r| r.diverged() || r.failed()).collect();
+    let ended: Vec<&Row> = rows
+        .iter()
+        .filter(|r| r.diverged() || r.failed() || r.inaccurate())
+        .collect();
     if single && !ended.is_empty() {
         for r in ended {
             say(&format!(
@@ -1014,7 +1017,7 @@ fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<ExitCode> {
     if !rows.is_empty() && ended.len() == rows.len() {
         let what = match ended.iter().all(|r| r.diverged()) {
             true => "diverged",
-            false => "diverged or failed",
+            false => "diverged, failed or was inaccurate",
         };
         say(&format!(
             "flexjoint: every run {what} ({} runs); their outputs are written",

@@ -13,7 +13,7 @@
 use nalgebra::SVector;
 use serde::Serialize;
 
-use crate::format::number;
+use crate::format::{number, tick};
 use crate::log::record::{RecordError, Recorder, Sample};
 use crate::robot::{Description, State};
 
@@ -209,7 +209,7 @@ impl Excursions {
                     "{} at {} s, up to {}{unit}",
                     e.signal,
                     number(e.at),
-                    number(e.peak)
+                    tick(e.peak)
                 )
             })
         };

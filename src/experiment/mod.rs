@@ -30,7 +30,7 @@ use crate::control::{Controller, Gains, Law};
 use crate::effects::Effect;
 use crate::engine::continuous::Integrator;
 use crate::engine::{Engine, EngineKind, Rk4Engine, step};
-use crate::format::number;
+use crate::format::{number, tick};
 pub use crate::log::record::{Difference, RecordError, Recorder, Sample, Trace};
 use crate::reference::Reference;
 use crate::robot::{FlexibleJointRobot, State};
@@ -142,9 +142,9 @@ impl Timing {
 #[error(
     "--dt {} is unstable: RK4 needs steps of at most {} s for the robot's fastest mode ({} rad/s); without --dt the step is chosen from the robot ({} s)",
     number(*dt),
-    number(*stable),
-    number(*rate),
-    number(*chosen)
+    tick(*stable),
+    tick(*rate),
+    tick(*chosen)
 )]
 pub struct UnstableStep {
     /// The step that would be used, s.

@@ -329,6 +329,11 @@ impl Row {
         matches!(self.status, Status::Failed { .. })
     }
 
+    /// Whether its integration was found inaccurate.
+    pub fn inaccurate(&self) -> bool {
+        matches!(self.status, Status::Inaccurate { .. })
+    }
+
     /// Whether a signal stopped it.
     pub fn interrupted(&self) -> bool {
         matches!(self.status, Status::Interrupted { .. })

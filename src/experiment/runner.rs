@@ -32,10 +32,12 @@ struct Stream<'a, const N: usize> {
 }
 
 /// The largest share of the energy in play that a sampled run's integration may create
-/// or lose before the run is declared inaccurate. Measured: stable RK4 steps on the
-/// default arm, the Panda and published 6- and 7-joint arms break the balance by at
-/// most 5.5e-6 (the default arm at K = diag(400, 450), ωh = 0.56 on its fastest mode);
-/// a step beyond RK4's stability limit breaks it by order 1 within tens of periods.
+/// before the run is declared inaccurate. An unstable step creates energy: the mode
+/// outside RK4's stability region grows at every step, and the balance is broken by
+/// order 1 within a few periods. A stable step loses a little to the method's damping
+/// of the fast modes (reported as a negative [`EnergyAudit::error`], never flagged):
+/// at 1 ms on the default arm at K = diag(400, 450) (ωh = 0.56 on its fastest mode)
+/// every law loses at most 5.3e-5 of it in 2 s, on the Panda at 1 ms 3e-8.
 pub const ENERGY_TOLERANCE: f64 = 1e-3;
 
 /// Control periods between two energy evaluations of the audit (the work is summed at
@@ -52,8 +54,12 @@ const AUDIT_PERIODS: usize = 64;
 /// magnitude of the work done (with a floor of 1e-9 |H(0)|, for a run at rest). An RK4
 /// step outside the method's stability region on a mode of the plant makes that mode
 /// grow at every step, and with it the balance's error; an accurate step keeps it near
-/// the method's own error. Loop effects act through the held torque and keep the
-/// identity; model effects act on MuJoCo, which the audit does not read.
+/// the method's own error. The balance also tells the two kinds of divergence apart: a
+/// closed loop that runs away physically gains its energy from the torque's work and
+/// keeps the balance; one that runs away through its integration does not, and a run
+/// that leaves its bounds with the balance broken is reported inaccurate, not diverged.
+/// Loop effects act through the held torque and keep the identity; model effects act on
+/// MuJoCo, which the audit does not read.
 #[derive(Clone, Debug)]
 pub struct EnergyAudit<const N: usize> {
     start: f64,
@@ -79,31 +85,28 @@ impl<const N: usize> EnergyAudit<N> {
         }
     }
 
-    /// One control period reached: the motor angles q2 now, and a way to read the
-    /// energy. Returns the relative error if the period is one the energy is read at.
-    fn period(
-        &mut self,
-        q2: &SVector<f64, N>,
-        energy: impl FnOnce() -> f64,
-        last: bool,
-    ) -> Option<f64> {
+    /// One control period reached, at motor angles q2: the work of the torque held over
+    /// it. Returns whether the energy is due to be read ([`AUDIT_PERIODS`]).
+    fn period(&mut self, q2: &SVector<f64, N>) -> bool {
         if let Some((u, q2_before)) = &self.last {
             let w = u.dot(&(q2 - q2_before));
             self.work += w;
             self.moved += w.abs();
         }
         self.periods += 1;
-        if !(last || self.periods.is_multiple_of(AUDIT_PERIODS)) {
-            return None;
-        }
-        let h = energy();
+        self.periods.is_multiple_of(AUDIT_PERIODS)
+    }
+
+    /// The balance now, with the plant's energy `h`: what the integration created (> 0)
+    /// or lost, relative to the energy in play.
+    fn check(&mut self, h: f64) -> f64 {
         self.change = self.change.max((h - self.start).abs());
         let scale = self.change + self.moved + 1e-9 * self.start.abs().max(1.0);
         let error = (h - self.start - self.work) / scale;
         if error.abs() > self.error.abs() || !error.is_finite() {
             self.error = error;
         }
-        Some(error)
+        error
     }
 
     /// The torque held from now on, at motor angles q2.
@@ -169,29 +172,13 @@ impl<'a, const N: usize> Stream<'a, N> {
             return Ok(None);
         }
         let state = self.engine.state();
+        let due = self.audit.as_mut().is_some_and(|a| a.period(&state.q2));
         if let Some((signal, value)) = scenario.limits.check_state(&state) {
-            self.divergence = Some(Divergence {
-                time: t,
-                signal,
-                value,
-            });
+            self.diverge(t, signal, value);
             return Ok(None);
         }
-        if let Some(audit) = &mut self.audit {
-            let engine = &*self.engine;
-            let energy = || engine.energy().unwrap_or(f64::NAN);
-            let error = audit.period(&state.q2, energy, last);
-            if let Some(e) = error.filter(|e| !(e.abs() <= ENERGY_TOLERANCE)) {
-                self.inaccurate = Some(Failure {
-                    time: t,
-                    cause: format!(
-                        "the integration changed the plant's energy by {} of the energy in play: RK4 at dt = {} s is too coarse for this robot",
-                        crate::format::number(e),
-                        crate::format::number(self.engine.dt())
-                    ),
-                });
-                return Ok(None);
-            }
+        if (due || last) && self.audit_breaks(t) {
+            return Ok(None);
         }
         let measured = self.effects.measure(&state);
         let output = self
@@ -220,14 +207,44 @@ impl<'a, const N: usize> Stream<'a, N> {
         self.excursions.record(&sample)?;
         recorder.record(&sample)?;
         if let Some((signal, value)) = scenario.limits.check_torque(&output.u) {
+            self.diverge(t, signal, value);
+            return Ok(None);
+        }
+        Ok(Some(Tick { state, output }))
+    }
+
+    /// Reads the audit's balance now; if the integration broke it, the stream ends
+    /// `inaccurate` and this returns true.
+    fn audit_breaks(&mut self, t: f64) -> bool {
+        let Some(audit) = &mut self.audit else {
+            return false;
+        };
+        let e = audit.check(self.engine.energy().unwrap_or(f64::NAN));
+        if e <= ENERGY_TOLERANCE {
+            return false;
+        }
+        self.inaccurate = Some(Failure {
+            time: t,
+            cause: format!(
+                "the integration changed the plant's energy by {} of the energy in play: RK4 at dt = {} s is too coarse for this robot",
+                crate::format::tick(e),
+                crate::format::tick(self.engine.dt())
+            ),
+        });
+        true
+    }
+
+    /// The stream left its bounds at `t`. A physical divergence keeps the energy
+    /// balance (the energy grows by the work the torque does); one through the
+    /// integration breaks it, and is reported `inaccurate` instead.
+    fn diverge(&mut self, t: f64, signal: String, value: f64) {
+        if !self.audit_breaks(t) {
             self.divergence = Some(Divergence {
                 time: t,
                 signal,
                 value,
             });
-            return Ok(None);
         }
-        Ok(Some(Tick { state, output }))
     }
 
     /// Holds the torque over one control period: the controller state by forward Euler,
